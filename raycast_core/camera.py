@@ -1,0 +1,284 @@
+"""Cameras: pixel sample positions -> ray batches, with the seed's formulas and Blender's conventions.
+
+Image coordinates: ``px`` from the left edge, ``py`` from the top edge, in pixels; the centre of
+pixel (i, j) (column i, row j from the top) is (i + 0.5, j + 0.5). Any sample positions can be
+passed, so pixel-centre rendering and supersampling use the same code.
+
+Camera space is Blender's: the camera looks down -Z, +Y is up, +X is right.
+``world_from_camera`` is Blender's ``matrix_world`` (4x4); its scale is removed.
+
+``generate_rays(px, py)`` returns ``CameraRays``:
+
+* ``origins``    (N, 3) f64
+* ``directions`` (N, 3) f64, unit length
+* ``tmin``       (N,) f64   clip start along the ray (planar clipping, as Cycles)
+* ``tmax``       (N,) f64   clip end along the ray; -inf where the sample has no ray (fisheye
+                            outside its circle), so such rays always miss
+
+Formulas (../shared/docs/blender-conversions.md, and the seed course):
+
+* perspective: direction = c + x*a + y*b - e with x = px/W, y = 1 - py/H, e the eye, c the
+  image-plane corner at distance 1, a and b its edges: the extents come from the lens, sensor
+  size and sensor fit, shifted by (shift_x, shift_y) * sensor/lens;
+* orthographic: origin = centre + (y - 1/2)*size_y*up + (x - 1/2)*size_x*right, constant direction;
+* equirectangular: longitude from lon_min (left) to lon_max (right), latitude from lat_min
+  (bottom) to lat_max (top); direction = (cos lat sin lon, sin lat, -cos lat cos lon);
+* fisheye equisolid: r = 2 f sin(theta/2) on the sensor (mm), cut at fov/2.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+SENSOR_FITS = ("AUTO", "HORIZONTAL", "VERTICAL")
+
+
+class CameraError(ValueError):
+    """Raised for an invalid camera (zero size, NaN transform, bad clip range...)."""
+
+
+class CameraRays(NamedTuple):
+    origins: np.ndarray
+    directions: np.ndarray
+    tmin: np.ndarray
+    tmax: np.ndarray
+
+
+def _rigid(world_from_camera) -> tuple[np.ndarray, np.ndarray]:
+    """Returns (rotation (3,3) with unit columns, translation (3,)) of a 4x4 camera matrix."""
+    m = np.asarray(world_from_camera, dtype=np.float64)
+    if m.shape != (4, 4):
+        raise CameraError(f"world_from_camera must be 4x4, got {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise CameraError("world_from_camera contains NaN or Inf")
+    r = m[:3, :3].copy()
+    scale = np.linalg.norm(r, axis=0)
+    if not np.all(scale > 0):
+        raise CameraError("world_from_camera has a zero scale axis")
+    r /= scale
+    return r, m[:3, 3].copy()
+
+
+def _fit_extents(fit: str, width: int, height: int, pixel_aspect: tuple, size_x: float,
+                 size_y: float, sensor_size_fn) -> tuple[float, float]:
+    """(ex, ey) image-plane extents for Blender's sensor fit.
+
+    sensor_size_fn(fit_used) -> the size along the fitted axis (already divided by the lens for
+    perspective; the ortho scale for orthographic).
+    """
+    pax, pay = pixel_aspect
+    aspect = (width * pax) / (height * pay)
+    if fit == "AUTO":
+        horizontal = width * pax >= height * pay
+        s = sensor_size_fn("AUTO")
+    elif fit == "HORIZONTAL":
+        horizontal = True
+        s = sensor_size_fn("HORIZONTAL")
+    else:
+        horizontal = False
+        s = sensor_size_fn("VERTICAL")
+    return (s, s / aspect) if horizontal else (s * aspect, s)
+
+
+@dataclass(frozen=True)
+class _CameraBase:
+    world_from_camera: np.ndarray = None
+    width: int = 640
+    height: int = 480
+    clip_start: float = 0.1
+    clip_end: float = 1000.0
+    pixel_aspect: tuple = (1.0, 1.0)
+
+    def _validate_common(self):
+        if self.world_from_camera is None:
+            object.__setattr__(self, "world_from_camera", np.eye(4))
+        _rigid(self.world_from_camera)
+        if not (isinstance(self.width, (int, np.integer)) and isinstance(self.height, (int, np.integer))):
+            raise CameraError("width and height must be integers")
+        if self.width < 1 or self.height < 1:
+            raise CameraError(f"resolution must be at least 1x1, got {self.width}x{self.height}")
+        if not (math.isfinite(self.clip_start) and math.isfinite(self.clip_end)
+                and 0 <= self.clip_start < self.clip_end):
+            raise CameraError(f"clip range must satisfy 0 <= start < end, got "
+                              f"[{self.clip_start}, {self.clip_end}]")
+        pax, pay = self.pixel_aspect
+        if not (pax > 0 and pay > 0 and math.isfinite(pax) and math.isfinite(pay)):
+            raise CameraError("pixel aspect must be finite and > 0")
+
+    @property
+    def rotation(self) -> np.ndarray:
+        return _rigid(self.world_from_camera)[0]
+
+    @property
+    def position(self) -> np.ndarray:
+        return _rigid(self.world_from_camera)[1]
+
+    @property
+    def forward(self) -> np.ndarray:
+        """Unit viewing direction in world space (camera -Z)."""
+        return -self.rotation[:, 2]
+
+    def pixel_centers(self) -> tuple[np.ndarray, np.ndarray]:
+        """px, py (H*W,) f64 of every pixel centre, row-major with row 0 at the top."""
+        jj, ii = np.mgrid[0:self.height, 0:self.width]
+        return ii.ravel() + 0.5, jj.ravel() + 0.5
+
+    def depth(self, points: np.ndarray) -> np.ndarray:
+        """Blender's Z pass: distance along the viewing axis (perspective, orthographic)."""
+        rel = np.asarray(points, float) - self.position
+        return rel @ self.forward
+
+    @staticmethod
+    def _xy(px, py, width, height):
+        px = np.asarray(px, dtype=np.float64).ravel()
+        py = np.asarray(py, dtype=np.float64).ravel()
+        if px.shape != py.shape:
+            raise CameraError("px and py must have the same length")
+        return px / width, 1.0 - py / height
+
+
+@dataclass(frozen=True)
+class PerspectiveCamera(_CameraBase):
+    """Blender perspective camera: lens (mm), sensor (mm), fit, shift (fraction of the fitted size)."""
+    lens: float = 50.0
+    sensor_width: float = 36.0
+    sensor_height: float = 24.0
+    sensor_fit: str = "AUTO"
+    shift_x: float = 0.0
+    shift_y: float = 0.0
+
+    def __post_init__(self):
+        self._validate_common()
+        if self.sensor_fit not in SENSOR_FITS:
+            raise CameraError(f"sensor_fit must be one of {SENSOR_FITS}, got {self.sensor_fit!r}")
+        for name in ("lens", "sensor_width", "sensor_height"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise CameraError(f"{name} must be finite and > 0, got {v}")
+        if not (math.isfinite(self.shift_x) and math.isfinite(self.shift_y)):
+            raise CameraError("shift must be finite")
+
+    def fitted_size(self) -> float:
+        """s = size / lens along the fitted axis (Blender: sensor_width for AUTO and HORIZONTAL)."""
+        size = self.sensor_height if self.sensor_fit == "VERTICAL" else self.sensor_width
+        return size / self.lens
+
+    def extents(self) -> tuple[float, float]:
+        s = self.fitted_size()
+        return _fit_extents(self.sensor_fit, self.width, self.height, self.pixel_aspect,
+                            s, s, lambda fit: s)
+
+    def image_plane(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Seed notation, world space: eye e, corner c (bottom-left at distance 1), edges a, b."""
+        rot, eye = _rigid(self.world_from_camera)
+        ex, ey = self.extents()
+        s = self.fitted_size()
+        corner_cam = np.array([self.shift_x * s - ex / 2, self.shift_y * s - ey / 2, -1.0])
+        c = eye + rot @ corner_cam
+        a = rot @ np.array([ex, 0.0, 0.0])
+        b = rot @ np.array([0.0, ey, 0.0])
+        return eye, c, a, b
+
+    def generate_rays(self, px, py) -> CameraRays:
+        x, y = self._xy(px, py, self.width, self.height)
+        e, c, a, b = self.image_plane()
+        d = c[None, :] + x[:, None] * a[None, :] + y[:, None] * b[None, :] - e[None, :]
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        cos = d @ self.forward
+        origins = np.broadcast_to(e, d.shape).copy()
+        return CameraRays(origins, d, self.clip_start / cos, self.clip_end / cos)
+
+
+@dataclass(frozen=True)
+class OrthographicCamera(_CameraBase):
+    """Blender orthographic camera: ortho_scale along the fitted axis, shift in units of it."""
+    ortho_scale: float = 6.0
+    sensor_fit: str = "AUTO"
+    shift_x: float = 0.0
+    shift_y: float = 0.0
+
+    def __post_init__(self):
+        self._validate_common()
+        if self.sensor_fit not in SENSOR_FITS:
+            raise CameraError(f"sensor_fit must be one of {SENSOR_FITS}, got {self.sensor_fit!r}")
+        if not (math.isfinite(self.ortho_scale) and self.ortho_scale > 0):
+            raise CameraError(f"ortho_scale must be finite and > 0, got {self.ortho_scale}")
+
+    def extents(self) -> tuple[float, float]:
+        s = self.ortho_scale
+        return _fit_extents(self.sensor_fit, self.width, self.height, self.pixel_aspect,
+                            s, s, lambda fit: s)
+
+    def generate_rays(self, px, py) -> CameraRays:
+        x, y = self._xy(px, py, self.width, self.height)
+        rot, centre = _rigid(self.world_from_camera)
+        ex, ey = self.extents()
+        right, up, direction = rot[:, 0], rot[:, 1], -rot[:, 2]
+        centre = centre + self.shift_x * self.ortho_scale * right + self.shift_y * self.ortho_scale * up
+        origins = (centre[None, :] + ((y - 0.5) * ey)[:, None] * up[None, :]
+                   + ((x - 0.5) * ex)[:, None] * right[None, :])
+        d = np.broadcast_to(direction, origins.shape).copy()
+        n = len(x)
+        return CameraRays(origins, d, np.full(n, self.clip_start), np.full(n, self.clip_end))
+
+
+@dataclass(frozen=True)
+class PanoramicCamera(_CameraBase):
+    """Equirectangular (default) or fisheye equisolid panoramic camera.
+
+    Equirectangular ranges are in radians (Blender's latitude_min/max, longitude_min/max).
+    Fisheye: fisheye_lens (mm), fisheye_fov (rad), sensor size with the same fit as perspective.
+    Depth (Z pass) for panoramic cameras is the distance to the camera, as in Cycles.
+    """
+    panorama_type: str = "EQUIRECTANGULAR"
+    latitude_min: float = -math.pi / 2
+    latitude_max: float = math.pi / 2
+    longitude_min: float = -math.pi
+    longitude_max: float = math.pi
+    fisheye_lens: float = 10.5
+    fisheye_fov: float = math.pi
+    sensor_width: float = 36.0
+    sensor_height: float = 24.0
+    sensor_fit: str = "AUTO"
+
+    def __post_init__(self):
+        self._validate_common()
+        if self.panorama_type not in ("EQUIRECTANGULAR", "FISHEYE_EQUISOLID"):
+            raise CameraError(f"unsupported panorama type {self.panorama_type!r}")
+        if not (self.latitude_max > self.latitude_min and self.longitude_max > self.longitude_min):
+            raise CameraError("panorama latitude/longitude ranges must be non-empty")
+        if not (self.fisheye_lens > 0 and self.fisheye_fov > 0):
+            raise CameraError("fisheye lens and fov must be > 0")
+
+    def depth(self, points: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(np.asarray(points, float) - self.position, axis=-1)
+
+    def generate_rays(self, px, py) -> CameraRays:
+        x, y = self._xy(px, py, self.width, self.height)
+        rot, eye = _rigid(self.world_from_camera)
+        n = len(x)
+        tmax = np.full(n, self.clip_end)
+        if self.panorama_type == "EQUIRECTANGULAR":
+            lon = self.longitude_min + x * (self.longitude_max - self.longitude_min)
+            lat = self.latitude_min + y * (self.latitude_max - self.latitude_min)
+            d_cam = np.stack([np.cos(lat) * np.sin(lon), np.sin(lat), -np.cos(lat) * np.cos(lon)], 1)
+        else:
+            size = self.sensor_height if self.sensor_fit == "VERTICAL" else self.sensor_width
+            sw, sh = _fit_extents(self.sensor_fit, self.width, self.height, self.pixel_aspect,
+                                  size, size, lambda fit: size)
+            u = (x - 0.5) * sw
+            v = (y - 0.5) * sh
+            r = np.hypot(u, v)
+            ratio = np.clip(r / (2.0 * self.fisheye_lens), 0.0, 1.0)
+            theta = 2.0 * np.arcsin(ratio)
+            valid = (r <= 2.0 * self.fisheye_lens) & (theta <= self.fisheye_fov / 2)
+            safe_r = np.where(r > 0, r, 1.0)
+            st = np.sin(theta)
+            d_cam = np.stack([st * u / safe_r, st * v / safe_r, -np.cos(theta)], 1)
+            tmax = np.where(valid, tmax, -np.inf)
+        d = d_cam @ rot.T
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        return CameraRays(np.broadcast_to(eye, d.shape).copy(), d, np.full(n, self.clip_start), tmax)
