@@ -1,4 +1,427 @@
-// Placeholder module definition; the C++ core fills this in.
+// bindings.cpp - the Python module raycast_core._core: array conversion and validation only.
+//
+// Every array the module receives is checked (dtype, shape, C-contiguity, finite values where the
+// geometry needs them, index ranges); a failure raises ValueError naming the array and the
+// problem. No math lives here: tracing is tracer.h, shading shade.h, threading threads.h.
+//
+// Classes Tracer32 / Tracer64 (precision float32 / float64):
+//   TracerXX(arrays: dict[str, ndarray], triangle_test: int, sphere_test: int, offset: int,
+//            fixed_epsilon: float, threads: int)
+//   .intersect(o, d, tmin, tmax, mask) -> (t, prim_id, object_id, material, bary, position,
+//                                          position_error, geom_normal, shading_normal)
+//   .occluded(o, d, tmin, tmax, mask) -> (N,) bool
+//   .shade(o, d, tmin, tmax, shadows, shadow_lights, reflection, refraction, max_depth)
+//        -> (radiance, hit, t, position, normal, object_id, material, counts dict)
+// Ray arrays must be in the tracer precision (the Python wrapper converts).
 #include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
+
+#include <memory>
+#include <string>
+
+#include "shade.h"
+#include "threads.h"
+
 namespace nb = nanobind;
-NB_MODULE(_core, m) { m.def("version", []() { return "0.1.0"; }); }
+using namespace rc;
+
+namespace {
+
+using AnyArray = nb::ndarray<nb::ro, nb::device::cpu>;
+
+[[noreturn]] void fail(const std::string &msg) { throw nb::value_error(msg.c_str()); }
+
+template <typename T>
+const char *dtype_name() {
+    if constexpr (std::is_same_v<T, float>) return "float32";
+    else if constexpr (std::is_same_v<T, double>) return "float64";
+    else if constexpr (std::is_same_v<T, int32_t>) return "int32";
+    else if constexpr (std::is_same_v<T, uint8_t>) return "uint8";
+    else if constexpr (std::is_same_v<T, bool>) return "bool";
+    else return "?";
+}
+
+std::string shape_str(const AnyArray &a) {
+    std::string s = "(";
+    for (size_t i = 0; i < a.ndim(); ++i) s += std::to_string(a.shape(i)) + (a.ndim() == 1 || i + 1 < a.ndim() ? "," : "");
+    return s + ")";
+}
+
+// Checks dtype T, ndim == dims.size(), each dims[i] (-1 = any) and C-contiguity; returns the data.
+template <typename T>
+const T *check_array(const AnyArray &a, const std::string &name, std::initializer_list<int64_t> dims) {
+    if (a.dtype() != nb::dtype<T>())
+        fail(name + ": expected dtype " + dtype_name<T>() + ", got another dtype (shape " + shape_str(a) + ")");
+    if (a.ndim() != dims.size())
+        fail(name + ": expected " + std::to_string(dims.size()) + " dimensions, got shape " + shape_str(a));
+    size_t i = 0;
+    for (int64_t d : dims) {
+        if (d >= 0 && int64_t(a.shape(i)) != d)
+            fail(name + ": dimension " + std::to_string(i) + " must be " + std::to_string(d) + ", got shape " +
+                 shape_str(a));
+        ++i;
+    }
+    int64_t expected = 1;
+    for (size_t k = a.ndim(); k-- > 0;) {
+        if (a.shape(k) > 1 && a.stride(k) != expected) fail(name + ": array must be C-contiguous");
+        expected *= int64_t(a.shape(k));
+    }
+    return static_cast<const T *>(a.data());
+}
+
+AnyArray get(const nb::dict &arrays, const char *key) {
+    if (!arrays.contains(key)) fail(std::string("scene array '") + key + "' is missing");
+    try {
+        return nb::cast<AnyArray>(arrays[key]);
+    } catch (const std::exception &) {
+        fail(std::string("scene array '") + key + "' is not a CPU array");
+    }
+}
+
+template <typename T>
+const T *scene_array(const nb::dict &arrays, const char *key, std::initializer_list<int64_t> dims, size_t &n0) {
+    AnyArray a = get(arrays, key);
+    const T *p = check_array<T>(a, std::string("scene array '") + key + "'", dims);
+    n0 = a.ndim() ? a.shape(0) : 1;
+    return p;
+}
+
+template <typename T>
+void require_finite(const T *p, size_t n, const char *key) {
+    for (size_t i = 0; i < n; ++i)
+        if (!std::isfinite(double(p[i])))
+            fail(std::string("scene array '") + key + "' contains NaN or Inf (element " + std::to_string(i) + ")");
+}
+
+void require_range(const int32_t *p, size_t n, int64_t lo, int64_t hi, const char *key) {
+    for (size_t i = 0; i < n; ++i)
+        if (p[i] < lo || p[i] >= hi)
+            fail(std::string("scene array '") + key + "': value " + std::to_string(p[i]) + " at " + std::to_string(i) +
+                 " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + ")");
+}
+
+void require_count(size_t got, size_t want, const char *key, const char *what) {
+    if (got != want)
+        fail(std::string("scene array '") + key + "' has " + std::to_string(got) + " rows, expected " +
+             std::to_string(want) + " (one per " + what + ")");
+}
+
+// Owned output buffer turned into a NumPy array without a copy.
+template <typename T>
+nb::ndarray<nb::numpy, T> to_numpy(T *data, std::initializer_list<size_t> shape) {
+    nb::capsule owner(data, [](void *p) noexcept { delete[] static_cast<T *>(p); });
+    return nb::ndarray<nb::numpy, T>(data, shape, owner);
+}
+
+template <typename T>
+T *alloc(size_t n, T fill) {
+    T *p = new T[n ? n : 1];
+    std::fill(p, p + (n ? n : 1), fill);
+    return p;
+}
+
+template <typename Real>
+struct RayArrays {
+    const Real *o, *d, *tmin, *tmax;
+    size_t n;
+};
+
+template <typename Real>
+RayArrays<Real> check_rays(const AnyArray &o, const AnyArray &d, const AnyArray &tmin, const AnyArray &tmax) {
+    RayArrays<Real> r;
+    r.o = check_array<Real>(o, "origins", {-1, 3});
+    r.n = o.shape(0);
+    r.d = check_array<Real>(d, "directions", {int64_t(r.n), 3});
+    r.tmin = check_array<Real>(tmin, "tmin", {int64_t(r.n)});
+    r.tmax = check_array<Real>(tmax, "tmax", {int64_t(r.n)});
+    for (size_t i = 0; i < r.n; ++i)
+        if (r.tmin[i] < 0) fail("tmin must be >= 0 (ray " + std::to_string(i) + " has " + std::to_string(r.tmin[i]) + ")");
+    return r;
+}
+
+template <typename Real>
+Ray<Real> ray_at(const RayArrays<Real> &r, size_t i) {
+    Ray<Real> ray;
+    ray.o = load3<Real>(r.o + 3 * i);
+    ray.d = load3<Real>(r.d + 3 * i);
+    ray.tmin = r.tmin[i];
+    ray.tmax = r.tmax[i];
+    return ray;
+}
+
+unsigned check_mask(int mask) {
+    if (mask < 0 || mask > 255) fail("mask must be a visibility bit mask in [0, 255], got " + std::to_string(mask));
+    return unsigned(mask);
+}
+
+template <typename Real>
+class PyTracer {
+public:
+    PyTracer(const nb::dict &a, int triangle_test, int sphere_test, int offset, double fixed_epsilon, int threads) {
+        if (triangle_test < 0 || triangle_test > 1) fail("triangle_test must be 0 (watertight) or 1 (moller_trumbore)");
+        if (sphere_test < 0 || sphere_test > 2) fail("sphere_test must be 0 (robust), 1 (algebraic) or 2 (geometric)");
+        if (offset < 0 || offset > 3) fail("offset must be 0 (error_bounds), 1 (ulp), 2 (fixed) or 3 (mitsuba)");
+        if (!(fixed_epsilon >= 0) || !std::isfinite(fixed_epsilon)) fail("fixed_epsilon must be finite and >= 0");
+        if (threads < 0) fail("threads must be >= 0");
+        TracerOptions opt;
+        opt.triangle_test = TriangleTest(triangle_test);
+        opt.sphere_test = SphereTest(sphere_test);
+        opt.offset = OffsetStrategy(offset);
+        opt.fixed_epsilon = fixed_epsilon;
+        opt.threads = threads;
+
+        SceneView s;
+        size_t n;
+        s.object_visibility = scene_array<uint8_t>(a, "object_visibility", {-1}, s.O);
+        s.positions = scene_array<double>(a, "positions", {-1, 3}, s.V);
+        require_finite(s.positions, 3 * s.V, "positions");
+        s.triangles = scene_array<int32_t>(a, "triangles", {-1, 3}, s.T);
+        require_range(s.triangles, 3 * s.T, 0, int64_t(s.V), "triangles");
+        s.corner_normals = scene_array<float>(a, "corner_normals", {int64_t(s.T), 3, 3}, n);
+        require_finite(s.corner_normals, 9 * s.T, "corner_normals");
+        s.sphere_center = scene_array<double>(a, "sphere_center", {-1, 3}, s.S);
+        require_finite(s.sphere_center, 3 * s.S, "sphere_center");
+        s.sphere_radius = scene_array<double>(a, "sphere_radius", {int64_t(s.S)}, n);
+        for (size_t i = 0; i < s.S; ++i)
+            if (!(std::isfinite(s.sphere_radius[i]) && s.sphere_radius[i] > 0))
+                fail("scene array 'sphere_radius': radius " + std::to_string(i) + " must be finite and > 0");
+        s.plane_point = scene_array<double>(a, "plane_point", {-1, 3}, s.P);
+        require_finite(s.plane_point, 3 * s.P, "plane_point");
+        s.plane_normal = scene_array<double>(a, "plane_normal", {int64_t(s.P), 3}, n);
+        require_finite(s.plane_normal, 3 * s.P, "plane_normal");
+        for (size_t i = 0; i < s.P; ++i) {
+            const double *q = s.plane_normal + 3 * i;
+            if (!(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] > 0)) fail("scene array 'plane_normal': normal " + std::to_string(i) + " is zero");
+        }
+
+        ShadeView v;
+        v.mat_kind = scene_array<int32_t>(a, "mat_kind", {-1}, v.M);
+        if (v.M == 0) fail("scene has no materials");
+        require_range(v.mat_kind, v.M, 0, 3, "mat_kind");
+        v.mat_color = scene_array<double>(a, "mat_color", {int64_t(v.M), 3}, n);
+        v.mat_ior = scene_array<double>(a, "mat_ior", {int64_t(v.M)}, n);
+        v.mat_emission = scene_array<double>(a, "mat_emission", {int64_t(v.M), 3}, n);
+        v.mat_phong = scene_array<double>(a, "mat_phong", {int64_t(v.M), 3}, n);
+        v.mat_phong_exponent = scene_array<double>(a, "mat_phong_exponent", {int64_t(v.M)}, n);
+        require_finite(v.mat_color, 3 * v.M, "mat_color");
+        require_finite(v.mat_emission, 3 * v.M, "mat_emission");
+        require_finite(v.mat_phong, 3 * v.M, "mat_phong");
+        require_finite(v.mat_phong_exponent, v.M, "mat_phong_exponent");
+        for (size_t i = 0; i < v.M; ++i)
+            if (!(std::isfinite(v.mat_ior[i]) && v.mat_ior[i] > 0)) fail("scene array 'mat_ior': ior must be finite and > 0");
+
+        const int64_t M = int64_t(v.M), O = int64_t(s.O);
+        auto ids = [&](const char *mk, const char *ok, size_t count, const int32_t *&mat, const int32_t *&obj) {
+            size_t m;
+            mat = scene_array<int32_t>(a, mk, {-1}, m);
+            require_count(m, count, mk, "primitive");
+            require_range(mat, count, 0, M, mk);
+            obj = scene_array<int32_t>(a, ok, {-1}, m);
+            require_count(m, count, ok, "primitive");
+            require_range(obj, count, 0, O, ok);
+        };
+        ids("tri_material", "tri_object", s.T, s.tri_material, s.tri_object);
+        ids("sphere_material", "sphere_object", s.S, s.sphere_material, s.sphere_object);
+        ids("plane_material", "plane_object", s.P, s.plane_material, s.plane_object);
+
+        v.light_kind = scene_array<int32_t>(a, "light_kind", {-1}, v.L);
+        require_range(v.light_kind, v.L, 0, 5, "light_kind");
+        const int64_t L = int64_t(v.L);
+        v.light_samples = scene_array<int32_t>(a, "light_samples", {L}, n);
+        require_range(v.light_samples, v.L, 1, 1 << 12, "light_samples");
+        v.light_position = scene_array<double>(a, "light_position", {L, 3}, n);
+        v.light_direction = scene_array<double>(a, "light_direction", {L, 3}, n);
+        v.light_radiance = scene_array<double>(a, "light_radiance", {L, 3}, n);
+        v.light_u = scene_array<double>(a, "light_u", {L, 3}, n);
+        v.light_v = scene_array<double>(a, "light_v", {L, 3}, n);
+        v.light_cos_half = scene_array<double>(a, "light_cos_half", {L}, n);
+        v.light_blend = scene_array<double>(a, "light_blend", {L}, n);
+        for (const char *k : {"light_position", "light_direction", "light_radiance", "light_u", "light_v"})
+            require_finite(scene_array<double>(a, k, {L, 3}, n), 3 * v.L, k);
+        require_finite(v.light_cos_half, v.L, "light_cos_half");
+        require_finite(v.light_blend, v.L, "light_blend");
+        v.world_color = scene_array<double>(a, "world_color", {3}, n);
+        require_finite(v.world_color, 3, "world_color");
+
+        {
+            nb::gil_scoped_release release;  // the BVH build is pure C++
+            tracer_ = std::make_unique<Tracer<Real>>(s, opt);
+            shader_ = std::make_unique<Shader<Real>>(*tracer_, v);
+        }
+        threads_ = threads;
+    }
+
+    nb::tuple intersect(const AnyArray &o, const AnyArray &d, const AnyArray &tmin, const AnyArray &tmax, int mask) {
+        const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
+        const unsigned m = check_mask(mask);
+        const size_t n = r.n;
+        const Real inf = std::numeric_limits<Real>::infinity();
+        Real *t = alloc<Real>(n, inf), *bary = alloc<Real>(2 * n, 0), *pos = alloc<Real>(3 * n, 0);
+        Real *perr = alloc<Real>(3 * n, 0), *ng = alloc<Real>(3 * n, 0), *ns = alloc<Real>(3 * n, 0);
+        int32_t *prim = alloc<int32_t>(n, -1), *obj = alloc<int32_t>(n, -1), *mat = alloc<int32_t>(n, -1);
+        {
+            nb::gil_scoped_release release;
+            parallel_for(n, threads_, [&](size_t b, size_t e, int) {
+                for (size_t i = b; i < e; ++i) {
+                    const Ray<Real> ray = ray_at(r, i);
+                    const HitRecord<Real> rec = tracer_->intersect(ray, m);
+                    if (rec.prim < 0) continue;
+                    const SurfaceHit<Real> h = tracer_->surface(ray, rec);
+                    t[i] = rec.t;
+                    prim[i] = rec.prim;
+                    obj[i] = h.object;
+                    mat[i] = h.material;
+                    bary[2 * i] = rec.b1;
+                    bary[2 * i + 1] = rec.b2;
+                    for (int k = 0; k < 3; ++k) {
+                        pos[3 * i + k] = h.p[k];
+                        perr[3 * i + k] = h.p_err[k];
+                        ng[3 * i + k] = h.ng[k];
+                        ns[3 * i + k] = h.ns[k];
+                    }
+                }
+            });
+        }
+        return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}), to_numpy(obj, {n}), to_numpy(mat, {n}),
+                              to_numpy(bary, {n, 2}), to_numpy(pos, {n, 3}), to_numpy(perr, {n, 3}),
+                              to_numpy(ng, {n, 3}), to_numpy(ns, {n, 3}));
+    }
+
+    nb::ndarray<nb::numpy, bool> occluded(const AnyArray &o, const AnyArray &d, const AnyArray &tmin,
+                                          const AnyArray &tmax, int mask) {
+        const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
+        const unsigned m = check_mask(mask);
+        bool *out = alloc<bool>(r.n, false);
+        {
+            nb::gil_scoped_release release;
+            parallel_for(r.n, threads_, [&](size_t b, size_t e, int) {
+                for (size_t i = b; i < e; ++i) out[i] = tracer_->occluded(ray_at(r, i), m);
+            });
+        }
+        return to_numpy(out, {r.n});
+    }
+
+    nb::tuple shade(const AnyArray &o, const AnyArray &d, const AnyArray &tmin, const AnyArray &tmax, bool shadows,
+                    const AnyArray &shadow_lights, bool reflection, bool refraction, int max_depth) {
+        const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
+        const size_t L = shader_->num_lights();
+        const bool *sl = check_array<bool>(shadow_lights, "shadow_lights", {int64_t(L)});
+        if (max_depth < 0 || max_depth > 64) fail("max_depth must be in [0, 64], got " + std::to_string(max_depth));
+        EffectPlanC plan;
+        plan.shadows = shadows;
+        plan.shadow_lights.assign(sl, sl + L);
+        plan.reflection = reflection;
+        plan.refraction = refraction;
+        plan.max_depth = max_depth;
+        const size_t n = r.n;
+        float *rad = alloc<float>(3 * n, 0.f), *nrm = alloc<float>(3 * n, 0.f);
+        bool *hit = alloc<bool>(n, false);
+        double *t = alloc<double>(n, std::numeric_limits<double>::infinity()), *pos = alloc<double>(3 * n, 0.0);
+        int32_t *obj = alloc<int32_t>(n, -1), *mat = alloc<int32_t>(n, -1);
+        std::vector<RayCounts> counts(size_t(parallel_workers(n, threads_)));
+        {
+            nb::gil_scoped_release release;
+            parallel_for(n, threads_, [&](size_t b, size_t e, int w) {
+                RayCounts &c = counts[size_t(w)];
+                for (size_t i = b; i < e; ++i) {
+                    FirstHit<Real> fh;
+                    ++c.camera;
+                    const Vec3<Real> L = shader_->li(ray_at(r, i), 0, kVisCamera, plan, c, &fh);
+                    for (int k = 0; k < 3; ++k) rad[3 * i + k] = float(L[k]);
+                    if (!fh.hit) continue;
+                    hit[i] = true;
+                    t[i] = double(fh.t);
+                    obj[i] = fh.object;
+                    mat[i] = fh.material;
+                    for (int k = 0; k < 3; ++k) {
+                        pos[3 * i + k] = double(fh.p[k]);
+                        nrm[3 * i + k] = float(fh.nsf[k]);
+                    }
+                }
+            });
+        }
+        RayCounts total;
+        for (const RayCounts &c : counts) total += c;
+        nb::dict cd;
+        cd["camera"] = total.camera;
+        cd["shadow"] = total.shadow;
+        cd["reflection"] = total.reflection;
+        cd["refraction"] = total.refraction;
+        return nb::make_tuple(to_numpy(rad, {n, 3}), to_numpy(hit, {n}), to_numpy(t, {n}), to_numpy(pos, {n, 3}),
+                              to_numpy(nrm, {n, 3}), to_numpy(obj, {n}), to_numpy(mat, {n}), cd);
+    }
+
+    nb::dict bvh_info() const {
+        const Bvh &b = tracer_->bvh();
+        size_t leaves = 0, max_leaf = 0;
+        for (const BvhNode &n : b.nodes)
+            if (n.count) { ++leaves; max_leaf = std::max<size_t>(max_leaf, n.count); }
+        nb::dict d;
+        d["nodes"] = b.nodes.size();
+        d["leaves"] = leaves;
+        d["depth"] = b.depth;
+        d["max_leaf_size"] = max_leaf;
+        d["primitives"] = b.order.size();
+        d["node_bytes"] = sizeof(BvhNode);
+        return d;
+    }
+
+    int threads() const { return threads_; }
+    void set_threads(int t) {
+        if (t < 0) fail("threads must be >= 0");
+        threads_ = t;
+    }
+
+private:
+    std::unique_ptr<Tracer<Real>> tracer_;
+    std::unique_ptr<Shader<Real>> shader_;
+    int threads_ = 0;
+};
+
+template <typename Real>
+nb::ndarray<nb::numpy, Real> py_offset(const AnyArray &p, const AnyArray &p_err, const AnyArray &n, const AnyArray &w,
+                                       int strategy, double fixed_eps) {
+    const Real *pp = check_array<Real>(p, "p", {-1, 3});
+    const size_t N = p.shape(0);
+    const Real *pe = check_array<Real>(p_err, "p_err", {int64_t(N), 3});
+    const Real *pn = check_array<Real>(n, "n", {int64_t(N), 3});
+    const Real *pw = check_array<Real>(w, "w", {int64_t(N), 3});
+    if (strategy < 0 || strategy > 3) fail("strategy must be 0 (error_bounds), 1 (ulp), 2 (fixed) or 3 (mitsuba)");
+    Real *out = alloc<Real>(3 * N, 0);
+    for (size_t i = 0; i < N; ++i) {
+        const Vec3<Real> o = offset_ray_origin(load3<Real>(pp + 3 * i), load3<Real>(pe + 3 * i), load3<Real>(pn + 3 * i),
+                                               load3<Real>(pw + 3 * i), OffsetStrategy(strategy), Real(fixed_eps));
+        out[3 * i] = o.x; out[3 * i + 1] = o.y; out[3 * i + 2] = o.z;
+    }
+    return to_numpy(out, {N, 3});
+}
+
+template <typename Real>
+void bind_tracer(nb::module_ &m, const char *name) {
+    nb::class_<PyTracer<Real>>(m, name)
+        .def(nb::init<const nb::dict &, int, int, int, double, int>(), nb::arg("arrays"), nb::arg("triangle_test"),
+             nb::arg("sphere_test"), nb::arg("offset"), nb::arg("fixed_epsilon"), nb::arg("threads"))
+        .def("intersect", &PyTracer<Real>::intersect, nb::arg("origins"), nb::arg("directions"), nb::arg("tmin"),
+             nb::arg("tmax"), nb::arg("mask"))
+        .def("occluded", &PyTracer<Real>::occluded, nb::arg("origins"), nb::arg("directions"), nb::arg("tmin"),
+             nb::arg("tmax"), nb::arg("mask"))
+        .def("shade", &PyTracer<Real>::shade, nb::arg("origins"), nb::arg("directions"), nb::arg("tmin"),
+             nb::arg("tmax"), nb::arg("shadows"), nb::arg("shadow_lights"), nb::arg("reflection"),
+             nb::arg("refraction"), nb::arg("max_depth"))
+        .def("bvh_info", &PyTracer<Real>::bvh_info)
+        .def_prop_rw("threads", &PyTracer<Real>::threads, &PyTracer<Real>::set_threads);
+}
+
+}  // namespace
+
+NB_MODULE(_core, m) {
+    m.doc() = "raycast_core C++ core: BVH ray tracing and Whitted shading (see docs/core-api.md)";
+    m.def("version", []() { return "0.2.0"; });
+    bind_tracer<float>(m, "Tracer32");
+    bind_tracer<double>(m, "Tracer64");
+    m.def("offset_ray_origin32", &py_offset<float>, nb::arg("p"), nb::arg("p_err"), nb::arg("n"), nb::arg("w"),
+          nb::arg("strategy"), nb::arg("fixed_epsilon"));
+    m.def("offset_ray_origin64", &py_offset<double>, nb::arg("p"), nb::arg("p_err"), nb::arg("n"), nb::arg("w"),
+          nb::arg("strategy"), nb::arg("fixed_epsilon"));
+}

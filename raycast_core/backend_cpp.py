@@ -1,0 +1,145 @@
+"""The C++ backend: ``CppTracer(scene, settings)`` wraps ``raycast_core._core`` (docs/core-api.md).
+
+This module only converts: it flattens the ``Scene`` into the dict of arrays the extension takes,
+casts ray arrays to the tracer precision (C-contiguous), and packs results into ``Hits`` /
+``ShadeResult``. All validation of array contents happens again in ``bindings.cpp``; shape errors
+are caught here first so the message names the Python argument.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import _core
+from .hits import Hits, ShadeResult
+from .scene import VIS_ALL, VIS_SHADOW, Scene
+from .settings import RenderSettings, TRIANGLE_TESTS, SPHERE_TESTS, OFFSETS
+
+_TRIANGLE = {name: i for i, name in enumerate(TRIANGLE_TESTS)}   # watertight 0, moller_trumbore 1
+_SPHERE = {name: i for i, name in enumerate(SPHERE_TESTS)}       # robust 0, algebraic 1, geometric 2
+_OFFSET = {name: i for i, name in enumerate(OFFSETS)}            # error_bounds 0, ulp 1, fixed 2, mitsuba 3
+assert _TRIANGLE == {"watertight": 0, "moller_trumbore": 1}
+assert _SPHERE == {"robust": 0, "algebraic": 1, "geometric": 2}
+assert _OFFSET == {"error_bounds": 0, "ulp": 1, "fixed": 2, "mitsuba": 3}
+
+
+def scene_arrays(scene: Scene) -> dict:
+    """The flat dict of C-contiguous arrays ``_core.Tracer32/64`` expects."""
+    def c(a, dtype):
+        return np.ascontiguousarray(a, dtype=dtype)
+    m, l = scene.materials, scene.lights
+    return {
+        "positions": c(scene.positions, np.float64),
+        "triangles": c(scene.triangles, np.int32),
+        "corner_normals": c(scene.corner_normals, np.float32),
+        "tri_material": c(scene.tri_material, np.int32),
+        "tri_object": c(scene.tri_object, np.int32),
+        "sphere_center": c(scene.sphere_center, np.float64),
+        "sphere_radius": c(scene.sphere_radius, np.float64),
+        "sphere_material": c(scene.sphere_material, np.int32),
+        "sphere_object": c(scene.sphere_object, np.int32),
+        "plane_point": c(scene.plane_point, np.float64),
+        "plane_normal": c(scene.plane_normal, np.float64),
+        "plane_material": c(scene.plane_material, np.int32),
+        "plane_object": c(scene.plane_object, np.int32),
+        "object_visibility": c(scene.object_visibility, np.uint8),
+        "mat_kind": c(m.kind, np.int32),
+        "mat_color": c(m.color, np.float64).reshape(-1, 3),
+        "mat_ior": c(m.ior, np.float64),
+        "mat_emission": c(m.emission, np.float64).reshape(-1, 3),
+        "mat_phong": c(m.phong, np.float64).reshape(-1, 3),
+        "mat_phong_exponent": c(m.phong_exponent, np.float64),
+        "light_kind": c(l.kind, np.int32),
+        "light_position": c(l.position, np.float64).reshape(-1, 3),
+        "light_direction": c(l.direction, np.float64).reshape(-1, 3),
+        "light_radiance": c(l.radiance, np.float64).reshape(-1, 3),
+        "light_cos_half": c(l.spot_cos_half, np.float64),
+        "light_blend": c(l.spot_blend, np.float64),
+        "light_u": c(l.u, np.float64).reshape(-1, 3),
+        "light_v": c(l.v, np.float64).reshape(-1, 3),
+        "light_samples": c(l.samples, np.int32),
+        "world_color": c(scene.world_color, np.float64),
+    }
+
+
+class CppTracer:
+    """Tracer backed by the C++ core; see docs/core-api.md for the methods' contract."""
+
+    def __init__(self, scene: Scene, settings: RenderSettings):
+        if not isinstance(scene, Scene):
+            raise ValueError(f"CppTracer needs a raycast_core.Scene, got {type(scene).__name__}")
+        if not isinstance(settings, RenderSettings):
+            raise ValueError(f"CppTracer needs RenderSettings, got {type(settings).__name__}")
+        self.scene = scene
+        self.settings = settings
+        self.dtype = np.dtype(np.float32 if settings.precision == "float32" else np.float64)
+        cls = _core.Tracer32 if self.dtype == np.float32 else _core.Tracer64
+        self._core = cls(scene_arrays(scene), _TRIANGLE[settings.triangle_test], _SPHERE[settings.sphere_test],
+                         _OFFSET[settings.offset], float(settings.fixed_epsilon), int(settings.threads))
+
+    @property
+    def threads(self) -> int:
+        return self._core.threads
+
+    @threads.setter
+    def threads(self, n: int) -> None:
+        self._core.threads = int(n)
+
+    def bvh_info(self) -> dict:
+        return dict(self._core.bvh_info())
+
+    # -- conversions -------------------------------------------------------------------------
+    def _rays(self, origins, directions, tmin, tmax):
+        def arr(x, name):
+            try:
+                a = np.asarray(x)
+            except Exception as e:  # ragged lists and other junk
+                raise ValueError(f"{name}: cannot convert to an array ({e})") from None
+            if a.dtype.kind not in "fiu" and a.dtype != np.bool_:
+                raise ValueError(f"{name}: expected a float array, got dtype {a.dtype}")
+            return a.astype(self.dtype, copy=False)
+        o, d = arr(origins, "origins"), arr(directions, "directions")
+        if o.ndim != 2 or o.shape[1] != 3:
+            raise ValueError(f"origins must have shape (N, 3), got {o.shape}")
+        n = o.shape[0]
+        if d.shape != (n, 3):
+            raise ValueError(f"directions must have shape ({n}, 3) like origins, got {d.shape}")
+        t0, t1 = arr(tmin, "tmin"), arr(tmax, "tmax")
+        if t0.ndim == 0:
+            t0 = np.full(n, t0, self.dtype)
+        if t1.ndim == 0:
+            t1 = np.full(n, t1, self.dtype)
+        o, d, t0, t1 = (np.ascontiguousarray(x) for x in (o, d, t0, t1))
+        if t0.shape != (n,):
+            raise ValueError(f"tmin must have shape ({n},), got {t0.shape}")
+        if t1.shape != (n,):
+            raise ValueError(f"tmax must have shape ({n},), got {t1.shape}")
+        return o, d, t0, t1
+
+    @staticmethod
+    def _mask(mask) -> int:
+        if isinstance(mask, (bool, np.bool_)) or not isinstance(mask, (int, np.integer)):
+            raise ValueError(f"mask must be an integer bit mask, got {mask!r}")
+        return int(mask)
+
+    # -- the Tracer interface ------------------------------------------------------------------
+    def intersect(self, origins, directions, tmin, tmax, mask=VIS_ALL) -> Hits:
+        o, d, t0, t1 = self._rays(origins, directions, tmin, tmax)
+        return Hits(*self._core.intersect(o, d, t0, t1, self._mask(mask)))
+
+    def occluded(self, origins, directions, tmin, tmax, mask=VIS_SHADOW) -> np.ndarray:
+        o, d, t0, t1 = self._rays(origins, directions, tmin, tmax)
+        return self._core.occluded(o, d, t0, t1, self._mask(mask))
+
+    def shade(self, origins, directions, tmin, tmax, plan) -> ShadeResult:
+        o, d, t0, t1 = self._rays(origins, directions, tmin, tmax)
+        L = len(self.scene.lights)
+        sl = np.ascontiguousarray(np.asarray(plan.shadow_lights, dtype=bool).reshape(-1))
+        if sl.shape != (L,):
+            raise ValueError(f"plan.shadow_lights must have shape ({L},) (one per light), got {sl.shape}")
+        md = plan.max_depth
+        if isinstance(md, bool) or not isinstance(md, (int, np.integer)):
+            raise ValueError(f"plan.max_depth must be an integer, got {md!r}")
+        rad, hit, t, pos, nrm, obj, mat, counts = self._core.shade(
+            o, d, t0, t1, bool(plan.shadows), sl, bool(plan.reflection), bool(plan.refraction), int(md))
+        return ShadeResult(radiance=rad, hit=hit, t=t, position=pos, normal=nrm, object_id=obj, material=mat,
+                           counts={k: int(v) for k, v in counts.items()})

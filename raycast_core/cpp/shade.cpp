@@ -1,0 +1,232 @@
+// shade.cpp - the Whitted integrator (shade.h), following docs/core-api.md "Whitted shading".
+#include "shade.h"
+
+namespace rc {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kShadowEpsilon = 1e-4;  // occluders in the last 0.01 % of a shadow segment are ignored
+
+template <typename Real>
+bool all_zero(const Vec3<Real> &v) { return v.x == 0 && v.y == 0 && v.z == 0; }
+
+template <typename Real>
+Real smoothstep01(Real x) {
+    x = std::min(std::max(x, Real(0)), Real(1));
+    return x * x * (Real(3) - Real(2) * x);
+}
+
+// Shirley-Chiu concentric map of a point (a, b) of [-1, 1]^2 to the unit disk (pbrt-v4
+// SampleUniformDiskConcentric after its 2u - 1 step).
+template <typename Real>
+void concentric_disk(Real a, Real b, Real &x, Real &y) {
+    if (a == 0 && b == 0) { x = y = 0; return; }
+    Real r, theta;
+    if (std::abs(a) > std::abs(b)) {
+        r = a;
+        theta = Real(kPi / 4) * (b / a);
+    } else {
+        r = b;
+        theta = Real(kPi / 2) - Real(kPi / 4) * (a / b);
+    }
+    x = r * std::cos(theta);
+    y = r * std::sin(theta);
+}
+
+// Mirror direction about nsf; falls back to ngf when the shading normal would send it below the
+// geometric surface.
+template <typename Real>
+Vec3<Real> reflect_dir(const Vec3<Real> &d, const Vec3<Real> &nsf, const Vec3<Real> &ngf) {
+    Vec3<Real> r = d - (Real(2) * dot(d, nsf)) * nsf;
+    if (dot(r, ngf) <= 0) r = d - (Real(2) * dot(d, ngf)) * ngf;
+    return r;
+}
+
+}  // namespace
+
+template <typename Real>
+Shader<Real>::Shader(const Tracer<Real> &tracer, const ShadeView &v) : tracer_(tracer) {
+    materials_.resize(v.M);
+    for (size_t i = 0; i < v.M; ++i) {
+        MaterialC<Real> &m = materials_[i];
+        m.kind = v.mat_kind[i];
+        m.color = load3<Real>(v.mat_color + 3 * i);
+        m.emission = load3<Real>(v.mat_emission + 3 * i);
+        m.phong = load3<Real>(v.mat_phong + 3 * i);
+        m.ior = Real(v.mat_ior[i]);
+        m.phong_exponent = Real(v.mat_phong_exponent[i]);
+        m.has_phong = !all_zero(m.phong);
+    }
+    lights_.resize(v.L);
+    for (size_t i = 0; i < v.L; ++i) {
+        LightC<Real> &l = lights_[i];
+        l.kind = v.light_kind[i];
+        l.samples = v.light_samples[i];
+        l.position = load3<Real>(v.light_position + 3 * i);
+        l.direction = load3<Real>(v.light_direction + 3 * i);
+        l.radiance = load3<Real>(v.light_radiance + 3 * i);
+        l.u = load3<Real>(v.light_u + 3 * i);
+        l.v = load3<Real>(v.light_v + 3 * i);
+        l.cos_half = Real(v.light_cos_half[i]);
+        l.blend = Real(v.light_blend[i]);
+        const Real uv = length(cross(l.u, l.v));
+        l.area = l.kind == kLightAreaDisk ? Real(kPi) * uv : Real(4) * uv;
+    }
+    world_ = load3<Real>(v.world_color);
+}
+
+// Shadow ray from the offset origin towards the light sample q (nullptr: the sun, direction wi).
+template <typename Real>
+bool Shader<Real>::shadowed(const SurfaceHit<Real> &h, const Vec3<Real> &ngf, const Vec3<Real> &wi,
+                            const Vec3<Real> *q, RayCounts &counts) const {
+    const TracerOptions &opt = tracer_.options();
+    Ray<Real> sr;
+    sr.o = offset_ray_origin(h.p, h.p_err, ngf, wi, opt.offset, Real(opt.fixed_epsilon));
+    sr.tmin = 0;
+    if (q) {
+        const Vec3<Real> v = *q - sr.o;
+        const Real dist = length(v);
+        if (!(dist > 0)) return false;  // the light sample is the origin itself: nothing in between
+        sr.d = v / dist;
+        sr.tmax = dist * Real(1 - kShadowEpsilon);
+    } else {
+        sr.d = wi;
+        sr.tmax = std::numeric_limits<Real>::infinity();
+    }
+    ++counts.shadow;
+    return tracer_.occluded(sr, kVisShadow);
+}
+
+template <typename Real>
+Vec3<Real> Shader<Real>::direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, const Vec3<Real> &nsf,
+                                const Vec3<Real> &ngf, const MaterialC<Real> &m, const EffectPlanC &plan,
+                                RayCounts &counts) const {
+    Vec3<Real> L(0, 0, 0);
+    const Vec3<Real> diffuse = m.color * Real(1 / kPi);
+    const Real phong_norm = (m.phong_exponent + Real(8)) * Real(1 / (8 * kPi));
+    for (size_t li = 0; li < lights_.size(); ++li) {
+        const LightC<Real> &l = lights_[li];
+        const bool trace = plan.shadows && li < plan.shadow_lights.size() && plan.shadow_lights[li];
+        const bool area = l.kind == kLightAreaRect || l.kind == kLightAreaDisk;
+        const int S = area ? l.samples : 1;
+        for (int i = 0; i < S; ++i) {
+            for (int j = 0; j < S; ++j) {
+                Vec3<Real> wi, E, q;
+                const bool sun = l.kind == kLightSun;
+                Real dist = 0;
+                if (sun) {
+                    wi = -l.direction;
+                    E = l.radiance;
+                } else {
+                    q = l.position;
+                    if (area) {
+                        Real a = Real(2) * (Real(i) + Real(0.5)) / Real(S) - Real(1);
+                        Real b = Real(2) * (Real(j) + Real(0.5)) / Real(S) - Real(1);
+                        if (l.kind == kLightAreaDisk) concentric_disk(a, b, a, b);
+                        q = l.position + a * l.u + b * l.v;
+                    }
+                    const Vec3<Real> v = q - h.p;
+                    dist = length(v);
+                    if (!(dist > 0)) continue;
+                    wi = v / dist;
+                }
+                const Real cos_s = dot(nsf, wi);
+                if (cos_s <= 0 || dot(ngf, wi) <= 0) continue;
+                if (l.kind == kLightPoint) {
+                    E = l.radiance / (dist * dist);
+                } else if (l.kind == kLightSpot) {
+                    const Real cos_theta = -dot(wi, l.direction);
+                    Real falloff;
+                    if (cos_theta <= l.cos_half) falloff = 0;
+                    else if (l.blend == 0) falloff = 1;
+                    else falloff = smoothstep01((cos_theta - l.cos_half) / ((Real(1) - l.cos_half) * l.blend));
+                    if (falloff == 0) continue;
+                    E = l.radiance * (falloff / (dist * dist));
+                } else if (area) {
+                    const Real cos_l = -dot(wi, l.direction);
+                    if (cos_l <= 0) continue;
+                    E = l.radiance * (cos_l * (l.area / Real(S * S)) / (dist * dist));
+                }
+                if (trace && shadowed(h, ngf, wi, sun ? nullptr : &q, counts)) continue;
+                L += diffuse * E * cos_s;
+                if (m.has_phong) {
+                    const Vec3<Real> hv = normalize(wi - d);
+                    const Real spec = std::pow(std::max(Real(0), dot(nsf, hv)), m.phong_exponent);
+                    L += m.phong * E * (phong_norm * spec * cos_s);
+                }
+            }
+        }
+    }
+    return L;
+}
+
+template <typename Real>
+Vec3<Real> Shader<Real>::li(const Ray<Real> &ray, int depth, unsigned mask, const EffectPlanC &plan,
+                            RayCounts &counts, FirstHit<Real> *first) const {
+    const HitRecord<Real> rec = tracer_.intersect(ray, mask);
+    if (rec.prim < 0) return world_;
+    const SurfaceHit<Real> h = tracer_.surface(ray, rec);
+    const Vec3<Real> &d = ray.d;
+    const bool front = dot(d, h.ng) < 0;
+    const Real sigma = front ? Real(1) : Real(-1);
+    const Vec3<Real> ngf = sigma * h.ng;
+    const Vec3<Real> nsf = sigma * (dot(h.ns, h.ng) >= 0 ? h.ns : -h.ns);
+    if (first) {
+        first->hit = true;
+        first->t = rec.t;
+        first->p = h.p;
+        first->nsf = nsf;
+        first->object = h.object;
+        first->material = h.material;
+    }
+    const MaterialC<Real> &m = materials_[size_t(h.material)];
+    Vec3<Real> L = m.emission;
+    const bool deeper = depth + 1 <= plan.max_depth;
+    const TracerOptions &opt = tracer_.options();
+    const Real eps = Real(opt.fixed_epsilon);
+    auto trace_child = [&](const Vec3<Real> &w, unsigned child_mask) {
+        Ray<Real> c;
+        c.o = offset_ray_origin(h.p, h.p_err, ngf, w, opt.offset, eps);
+        c.d = w;
+        c.tmin = 0;
+        c.tmax = std::numeric_limits<Real>::infinity();
+        return li(c, depth + 1, child_mask, plan, counts, nullptr);
+    };
+
+    if (m.kind == kMatDiffuse) {
+        L += direct(h, d, nsf, ngf, m, plan, counts);
+    } else if (m.kind == kMatConductor) {
+        if (plan.reflection && deeper && !all_zero(m.color)) {
+            ++counts.reflection;
+            L += m.color * trace_child(reflect_dir(d, nsf, ngf), kVisReflection);
+        }
+    } else if (m.kind == kMatDielectric) {
+        const Real eta = front ? Real(1) / m.ior : m.ior;
+        const Real cos_i = std::min(std::max(-dot(d, nsf), Real(0)), Real(1));
+        const Real sin2_t = eta * eta * (Real(1) - cos_i * cos_i);
+        const bool tir = sin2_t >= 1;
+        Real F = 1, cos_t = 0;
+        if (!tir) {
+            cos_t = std::sqrt(Real(1) - sin2_t);
+            const Real rs = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
+            const Real rp = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
+            F = (rs * rs + rp * rp) * Real(0.5);
+        }
+        if (plan.reflection && deeper && F > 0) {
+            ++counts.reflection;
+            L += F * trace_child(reflect_dir(d, nsf, ngf), kVisReflection);
+        }
+        const Vec3<Real> tint = (Real(1) - F) * m.color;
+        if (plan.refraction && !tir && deeper && !all_zero(tint)) {
+            const Vec3<Real> wt = normalize(eta * d + (eta * cos_i - cos_t) * nsf);
+            ++counts.refraction;
+            L += tint * trace_child(wt, kVisTransmission);
+        }
+    }
+    return L;
+}
+
+template class Shader<float>;
+template class Shader<double>;
+
+}  // namespace rc

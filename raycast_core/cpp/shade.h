@@ -1,0 +1,111 @@
+// shade.h - the Whitted integrator of docs/core-api.md ("Whitted shading"), in the tracer precision.
+//
+// One camera ray at a time, recursively (depth 0 = camera ray, children need depth + 1 <=
+// plan.max_depth and a weight that is not all zero). Ray masks: camera VIS_CAMERA, reflection
+// VIS_REFLECTION, refraction VIS_TRANSMISSION, shadow VIS_SHADOW. Secondary rays start at
+// offset_ray_origin(p, p_err, ngf, w) (offset.h) with tmin = 0; reflection/refraction rays have
+// tmax = inf; shadow rays go from the offset origin o to the light sample q: direction
+// normalize(q - o), tmax = |q - o| (1 - 1e-4) (sun: direction wi, tmax = inf).
+//
+// Materials (MAT_*): diffuse = Lambert + normalised Blinn-Phong over all light samples; conductor
+// = perfect mirror tinted by color; dielectric = Fresnel-weighted mirror + refraction (TIR: all
+// reflection). Lights (LIGHT_*): point, spot (smoothstep blend), sun, area rect / disk with S x S
+// deterministic cell-centre samples (disk: Shirley-Chiu concentric map).
+// Light samples that cannot contribute (cos <= 0 at the surface or at the area light, zero spot
+// falloff) are skipped before any shadow ray is traced.
+//
+// Units: light.radiance holds W/sr (point, spot), W/m^2 (sun) or W/(m^2 sr) (area); results are
+// radiance. Material and light arrays are copied from the validated scene tables (scene.py).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "tracer.h"
+
+namespace rc {
+
+enum MaterialKind : int32_t { kMatDiffuse = 0, kMatConductor = 1, kMatDielectric = 2 };
+enum LightKind : int32_t { kLightPoint = 0, kLightSpot = 1, kLightSun = 2, kLightAreaRect = 3, kLightAreaDisk = 4 };
+enum VisFlag : unsigned { kVisCamera = 1, kVisShadow = 2, kVisReflection = 4, kVisTransmission = 8 };
+
+// Borrowed views of the material and light tables (float64 / int32), see scene.py.
+struct ShadeView {
+    size_t M = 0;
+    const int32_t *mat_kind = nullptr;
+    const double *mat_color = nullptr, *mat_ior = nullptr, *mat_emission = nullptr, *mat_phong = nullptr,
+                 *mat_phong_exponent = nullptr;
+    size_t L = 0;
+    const int32_t *light_kind = nullptr, *light_samples = nullptr;
+    const double *light_position = nullptr, *light_direction = nullptr, *light_radiance = nullptr,
+                 *light_cos_half = nullptr, *light_blend = nullptr, *light_u = nullptr, *light_v = nullptr;
+    const double *world_color = nullptr;
+};
+
+// raycast_core.plan.EffectPlan, as the integrator needs it.
+struct EffectPlanC {
+    bool shadows = false;
+    std::vector<uint8_t> shadow_lights;  // (L,)
+    bool reflection = false, refraction = false;
+    int max_depth = 0;
+};
+
+struct RayCounts {
+    uint64_t camera = 0, shadow = 0, reflection = 0, refraction = 0;
+    RayCounts &operator+=(const RayCounts &o) {
+        camera += o.camera; shadow += o.shadow; reflection += o.reflection; refraction += o.refraction;
+        return *this;
+    }
+};
+
+// First-hit data of a camera ray (ShadeResult fields other than radiance).
+template <typename Real>
+struct FirstHit {
+    bool hit = false;
+    Real t = std::numeric_limits<Real>::infinity();
+    Vec3<Real> p, nsf;
+    int32_t object = -1, material = -1;
+};
+
+template <typename Real>
+struct MaterialC {
+    int32_t kind;
+    Vec3<Real> color, emission, phong;
+    Real ior, phong_exponent;
+    bool has_phong;
+};
+
+template <typename Real>
+struct LightC {
+    int32_t kind, samples;
+    Vec3<Real> position, direction, radiance, u, v;
+    Real cos_half, blend, area;  // area: 4|u x v| (rect), pi |u x v| (disk)
+};
+
+template <typename Real>
+class Shader {
+public:
+    Shader(const Tracer<Real> &tracer, const ShadeView &view);
+
+    // Radiance along `ray` (a camera ray when depth == 0); fills *first when given.
+    Vec3<Real> li(const Ray<Real> &ray, int depth, unsigned mask, const EffectPlanC &plan, RayCounts &counts,
+                  FirstHit<Real> *first) const;
+
+    size_t num_lights() const { return lights_.size(); }
+
+private:
+    Vec3<Real> direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, const Vec3<Real> &nsf, const Vec3<Real> &ngf,
+                      const MaterialC<Real> &m, const EffectPlanC &plan, RayCounts &counts) const;
+    bool shadowed(const SurfaceHit<Real> &h, const Vec3<Real> &ngf, const Vec3<Real> &wi, const Vec3<Real> *q,
+                  RayCounts &counts) const;
+
+    const Tracer<Real> &tracer_;
+    std::vector<MaterialC<Real>> materials_;
+    std::vector<LightC<Real>> lights_;
+    Vec3<Real> world_;
+};
+
+extern template class Shader<float>;
+extern template class Shader<double>;
+
+}  // namespace rc

@@ -1,0 +1,266 @@
+// tracer.h - the scene in the tracer precision, its BVH, and the per-ray queries: closest hit,
+// any hit (occlusion), and the surface record of a hit.
+//
+// Global primitive ids are [triangles | spheres | planes] (raycast_core/scene.py). Triangles and
+// spheres live in the BVH (bvh.h); planes are tested one by one after it. Slot data (primitive
+// data in BVH leaf order, 9 Reals per slot): triangle p0, p1, p2; sphere c, r (rest unused).
+//
+// Closest hit: the smallest t with tmin < t < tmax over all primitives visible to the query mask
+// (object_visibility & mask != 0); equal t are broken by the smallest prim_id, so the answer does
+// not depend on the BVH layout or traversal order. To let ties through, the search limit after a
+// hit at t is next_float_up(t) (tests accept t < limit strictly) and `accept` compares ids.
+// Invalid rays (ray.h) miss without traversal. Triangles degenerate in Real (zero cross product
+// after conversion) are left out of the BVH.
+#pragma once
+
+#include <stdexcept>
+#include <vector>
+
+#include "bvh.h"
+#include "offset.h"
+#include "plane.h"
+#include "sphere.h"
+#include "triangle.h"
+
+namespace rc {
+
+// Borrowed views of the validated scene arrays (see raycast_core/scene.py for shapes).
+struct SceneView {
+    const double *positions = nullptr; size_t V = 0;
+    const int32_t *triangles = nullptr; size_t T = 0;
+    const float *corner_normals = nullptr;            // (T,3,3)
+    const int32_t *tri_material = nullptr, *tri_object = nullptr;
+    const double *sphere_center = nullptr, *sphere_radius = nullptr; size_t S = 0;
+    const int32_t *sphere_material = nullptr, *sphere_object = nullptr;
+    const double *plane_point = nullptr, *plane_normal = nullptr; size_t P = 0;
+    const int32_t *plane_material = nullptr, *plane_object = nullptr;
+    const uint8_t *object_visibility = nullptr; size_t O = 0;
+};
+
+struct TracerOptions {
+    TriangleTest triangle_test = TriangleTest::watertight;
+    SphereTest sphere_test = SphereTest::robust;
+    OffsetStrategy offset = OffsetStrategy::error_bounds;
+    double fixed_epsilon = 1e-4;
+    int threads = 0;
+};
+
+template <typename Real>
+struct HitRecord {
+    Real t = std::numeric_limits<Real>::infinity();
+    int32_t prim = -1;
+    Real b0 = 0, b1 = 0, b2 = 0;
+};
+
+// What the shader and the Hits arrays need about a hit.
+template <typename Real>
+struct SurfaceHit {
+    Vec3<Real> p, p_err, ng, ns;
+    int32_t object = -1, material = -1;
+};
+
+template <typename Real>
+class Tracer {
+public:
+    Tracer(const SceneView &s, const TracerOptions &opt) : opt_(opt), T_(s.T), S_(s.S), P_(s.P) {
+        pos_.resize(3 * s.V);
+        for (size_t i = 0; i < 3 * s.V; ++i) pos_[i] = Real(s.positions[i]);
+        tris_.assign(s.triangles, s.triangles + 3 * s.T);
+        cn_.assign(s.corner_normals, s.corner_normals + 9 * s.T);
+        const size_t N = s.T + s.S + s.P;
+        material_.resize(N);
+        object_.resize(N);
+        for (size_t i = 0; i < s.T; ++i) { material_[i] = s.tri_material[i]; object_[i] = s.tri_object[i]; }
+        for (size_t i = 0; i < s.S; ++i) { material_[T_ + i] = s.sphere_material[i]; object_[T_ + i] = s.sphere_object[i]; }
+        for (size_t i = 0; i < s.P; ++i) { material_[T_ + S_ + i] = s.plane_material[i]; object_[T_ + S_ + i] = s.plane_object[i]; }
+        vis_.resize(N);
+        for (size_t i = 0; i < N; ++i) vis_[i] = s.object_visibility[object_[i]];
+        sc_.resize(3 * s.S);
+        sr_.resize(s.S);
+        for (size_t i = 0; i < 3 * s.S; ++i) sc_[i] = Real(s.sphere_center[i]);
+        for (size_t i = 0; i < s.S; ++i) sr_[i] = Real(s.sphere_radius[i]);
+        pq_.resize(3 * s.P);
+        pn_.resize(3 * s.P);
+        pD_.resize(s.P);
+        for (size_t i = 0; i < 3 * s.P; ++i) { pq_[i] = Real(s.plane_point[i]); pn_[i] = Real(s.plane_normal[i]); }
+        for (size_t i = 0; i < s.P; ++i) pD_[i] = -dot(load3<Real>(&pn_[3 * i]), load3<Real>(&pq_[3 * i]));
+
+        // Bounded primitives for the BVH (boxes of the Real-precision data, in double).
+        std::vector<BBoxD> boxes;
+        std::vector<uint8_t> bvis;
+        std::vector<int32_t> ids;
+        boxes.reserve(s.T + s.S);
+        for (size_t i = 0; i < s.T; ++i) {
+            const Vec3<Real> p0 = vertex(i, 0), p1 = vertex(i, 1), p2 = vertex(i, 2);
+            const Vec3<Real> c = cross(p1 - p0, p2 - p0);
+            if (c.x == 0 && c.y == 0 && c.z == 0) continue;  // degenerate in Real: never hit
+            BBoxD b;
+            for (const Vec3<Real> &p : {p0, p1, p2}) {
+                const double q[3] = {double(p.x), double(p.y), double(p.z)};
+                b.grow(q);
+            }
+            boxes.push_back(b);
+            bvis.push_back(vis_[i]);
+            ids.push_back(int32_t(i));
+        }
+        for (size_t i = 0; i < s.S; ++i) {
+            BBoxD b;
+            for (int k = 0; k < 3; ++k) {
+                b.lo[k] = double(sc_[3 * i + k]) - double(sr_[i]);
+                b.hi[k] = double(sc_[3 * i + k]) + double(sr_[i]);
+            }
+            boxes.push_back(b);
+            bvis.push_back(vis_[T_ + i]);
+            ids.push_back(int32_t(T_ + i));
+        }
+        bvh_ = build_bvh(boxes, bvis);
+        const size_t nslot = bvh_.order.size();
+        slot_geom_.assign(9 * nslot, Real(0));
+        slot_id_.resize(nslot);
+        slot_vis_.resize(nslot);
+        for (size_t s2 = 0; s2 < nslot; ++s2) {
+            const int32_t id = ids[bvh_.order[s2]];
+            slot_id_[s2] = id;
+            slot_vis_[s2] = vis_[id];
+            Real *g = &slot_geom_[9 * s2];
+            if (size_t(id) < T_) {
+                for (int c = 0; c < 3; ++c) {
+                    const Vec3<Real> p = vertex(size_t(id), c);
+                    g[3 * c] = p.x; g[3 * c + 1] = p.y; g[3 * c + 2] = p.z;
+                }
+            } else {
+                const size_t k = size_t(id) - T_;
+                g[0] = sc_[3 * k]; g[1] = sc_[3 * k + 1]; g[2] = sc_[3 * k + 2]; g[3] = sr_[k];
+            }
+        }
+    }
+
+    const TracerOptions &options() const { return opt_; }
+    const Bvh &bvh() const { return bvh_; }
+    size_t num_primitives() const { return T_ + S_ + P_; }
+    int32_t material_of(int32_t prim) const { return material_[size_t(prim)]; }
+
+    // Closest hit with tmin < t < tmax; rec.prim == -1 on a miss.
+    HitRecord<Real> intersect(const Ray<Real> &ray, unsigned mask) const {
+        return opt_.triangle_test == TriangleTest::watertight ? closest<TriangleTest::watertight>(ray, mask)
+                                                              : closest<TriangleTest::moller_trumbore>(ray, mask);
+    }
+
+    // Any hit with tmin < t < tmax.
+    bool occluded(const Ray<Real> &ray, unsigned mask) const {
+        return opt_.triangle_test == TriangleTest::watertight ? any<TriangleTest::watertight>(ray, mask)
+                                                              : any<TriangleTest::moller_trumbore>(ray, mask);
+    }
+
+    // Surface record of a hit (rec.prim >= 0).
+    SurfaceHit<Real> surface(const Ray<Real> &ray, const HitRecord<Real> &rec) const {
+        SurfaceHit<Real> h;
+        const size_t id = size_t(rec.prim);
+        h.object = object_[id];
+        h.material = material_[id];
+        if (id < T_) {
+            triangle_hit_point(vertex(id, 0), vertex(id, 1), vertex(id, 2), rec.b0, rec.b1, rec.b2, h.p, h.p_err, h.ng);
+            const float *n = &cn_[9 * id];
+            const Vec3<Real> ns = rec.b0 * load3<Real>(n) + rec.b1 * load3<Real>(n + 3) + rec.b2 * load3<Real>(n + 6);
+            const Real l = length(ns);
+            h.ns = (l > 0 && std::isfinite(l)) ? ns / l : h.ng;
+        } else if (id < T_ + S_) {
+            const size_t k = id - T_;
+            sphere_hit_point(ray.o, ray.d, rec.t, load3<Real>(&sc_[3 * k]), sr_[k], h.p, h.p_err, h.ng);
+            h.ns = h.ng;
+        } else {
+            const size_t k = id - T_ - S_;
+            plane_hit_point(ray.o, ray.d, rec.t, load3<Real>(&pq_[3 * k]), load3<Real>(&pn_[3 * k]), h.p, h.p_err);
+            h.ng = h.ns = load3<Real>(&pn_[3 * k]);
+        }
+        return h;
+    }
+
+private:
+    Vec3<Real> vertex(size_t tri, int corner) const {
+        return load3<Real>(&pos_[3 * size_t(tris_[3 * tri + size_t(corner)])]);
+    }
+
+    // Tests slot s; on a hit inside (tmin, limit) returns true with t and barycentrics.
+    template <TriangleTest TT>
+    bool test_slot(size_t s, const RayPre<Real> &r, const WatertightRay<Real> &wr, Real limit,
+                   TriHit<Real> &h) const {
+        const Real *g = &slot_geom_[9 * s];
+        if (size_t(slot_id_[s]) < T_) {
+            const Vec3<Real> p0 = load3<Real>(g), p1 = load3<Real>(g + 3), p2 = load3<Real>(g + 6);
+            if constexpr (TT == TriangleTest::watertight)
+                return intersect_triangle_watertight(wr, p0, p1, p2, r.tmin, limit, h);
+            else
+                return intersect_triangle_mt(r.o, r.d, p0, p1, p2, r.tmin, limit, h);
+        }
+        h.b0 = h.b1 = h.b2 = 0;
+        return intersect_sphere(opt_.sphere_test, r.o, r.d, load3<Real>(g), g[3], r.tmin, limit, h.t);
+    }
+
+    template <TriangleTest TT>
+    HitRecord<Real> closest(const Ray<Real> &ray, unsigned mask) const {
+        HitRecord<Real> best;
+        if (!ray.valid()) return best;
+        const RayPre<Real> r(ray);
+        const WatertightRay<Real> wr(ray.o, ray.d);
+        Real limit = ray.tmax;
+        auto accept = [&](Real t, int32_t id, Real b0, Real b1, Real b2) {
+            if (t < best.t || (t == best.t && id < best.prim)) {
+                best = {t, id, b0, b1, b2};
+                limit = next_float_up(t);
+            }
+        };
+        bvh_traverse(bvh_.nodes, r, mask, limit, [&](uint32_t first, unsigned count) {
+            for (size_t s = first; s < size_t(first) + count; ++s) {
+                if (!(slot_vis_[s] & mask)) continue;
+                TriHit<Real> h;
+                if (test_slot<TT>(s, r, wr, limit, h)) accept(h.t, slot_id_[s], h.b0, h.b1, h.b2);
+            }
+            return false;
+        });
+        for (size_t k = 0; k < P_; ++k) {
+            const size_t id = T_ + S_ + k;
+            if (!(vis_[id] & mask)) continue;
+            Real t;
+            if (intersect_plane(ray.o, ray.d, load3<Real>(&pn_[3 * k]), pD_[k], ray.tmin, limit, t))
+                accept(t, int32_t(id), 0, 0, 0);
+        }
+        return best;
+    }
+
+    template <TriangleTest TT>
+    bool any(const Ray<Real> &ray, unsigned mask) const {
+        if (!ray.valid()) return false;
+        const RayPre<Real> r(ray);
+        for (size_t k = 0; k < P_; ++k) {
+            Real t;
+            if ((vis_[T_ + S_ + k] & mask) &&
+                intersect_plane(ray.o, ray.d, load3<Real>(&pn_[3 * k]), pD_[k], ray.tmin, ray.tmax, t))
+                return true;
+        }
+        const WatertightRay<Real> wr(ray.o, ray.d);
+        const Real limit = ray.tmax;
+        return bvh_traverse(bvh_.nodes, r, mask, limit, [&](uint32_t first, unsigned count) {
+            for (size_t s = first; s < size_t(first) + count; ++s) {
+                TriHit<Real> h;
+                if ((slot_vis_[s] & mask) && test_slot<TT>(s, r, wr, limit, h)) return true;
+            }
+            return false;
+        });
+    }
+
+    TracerOptions opt_;
+    size_t T_, S_, P_;
+    std::vector<Real> pos_;
+    std::vector<int32_t> tris_;
+    std::vector<float> cn_;
+    std::vector<int32_t> material_, object_;
+    std::vector<uint8_t> vis_;
+    std::vector<Real> sc_, sr_, pq_, pn_, pD_;
+    Bvh bvh_;
+    std::vector<Real> slot_geom_;
+    std::vector<int32_t> slot_id_;
+    std::vector<uint8_t> slot_vis_;
+};
+
+}  // namespace rc

@@ -1,0 +1,136 @@
+// triangle.h - ray/triangle intersection, two algorithms (RenderSettings.triangle_test), and the
+// hit point reconstruction from barycentrics.
+//
+// Frame: world space; triangle (p0, p1, p2), counter-clockwise = front; barycentrics (b0, b1, b2)
+// with p = b0 p0 + b1 p1 + b2 p2. Both tests accept only tmin < t < tmax (strict).
+//
+// moller_trumbore (the seed's Cramer's rule, Moeller & Trumbore 1997):
+//   e1 = p1 - p0, e2 = p2 - p0, P = d x e2, det = e1.P (det == 0: parallel -> miss),
+//   T = o - p0, b1 = T.P / det, Q = T x e1, b2 = d.Q / det, t = e2.Q / det; inside iff
+//   b1 >= 0, b2 >= 0, b1 + b2 <= 1. Not watertight: rounding can let rays through shared edges.
+//
+// watertight (default; Woop, Benthin, Wald, JCGT 2013, as pbrt-v4 IntersectTriangle):
+//   translate the vertices by -o, permute the axes so that |d_z| is largest (kz), shear so that
+//   d becomes +z (Sx = -dx/dz, Sy = -dy/dz, Sz = 1/dz, precomputed per ray in WatertightRay),
+//   then the 2D edge functions e0, e1, e2 at the origin decide inside/outside: a hit needs no
+//   mixed signs, det = e0 + e1 + e2 != 0. Edge functions of a shared edge are evaluated from the
+//   same transformed vertices, so neighbours agree on which side the ray passes: no leaks.
+//   float32: every edge function is computed as a difference of exact double products rounded once
+//   to float. That is exactly pbrt's double-precision fallback (which pbrt only takes when the
+//   float result is 0), applied always: the sign is then correct whenever the exact value
+//   is not tiny, and e(a,b) = -e(b,a) exactly. float64: plain products (pbrt has no fallback there).
+//   t = (e0 z0 + e1 z1 + e2 z2) / det, then rejected if t <= deltaT, pbrt's conservative rounding
+//   bound on t (so a hit that is "at the origin" up to rounding is never reported).
+//
+// Hit point (docs/core-api.md, pbrt-v4 Triangle::InteractionFromIntersection):
+//   p = b0 p0 + b1 p1 + b2 p2, error gamma(7) (|b0 p0| + |b1 p1| + |b2 p2|),
+//   geometric normal normalize((p1 - p0) x (p2 - p0)) (as stored, not face-forwarded).
+#pragma once
+
+#include "ray.h"
+
+namespace rc {
+
+enum class TriangleTest : int { watertight = 0, moller_trumbore = 1 };
+
+template <typename Real>
+struct TriHit {
+    Real t, b0, b1, b2;
+};
+
+template <typename Real>
+inline bool intersect_triangle_mt(const Vec3<Real> &o, const Vec3<Real> &d, const Vec3<Real> &p0,
+                                  const Vec3<Real> &p1, const Vec3<Real> &p2, Real tmin, Real tmax,
+                                  TriHit<Real> &h) {
+    const Vec3<Real> e1 = p1 - p0, e2 = p2 - p0;
+    const Vec3<Real> P = cross(d, e2);
+    const Real det = dot(e1, P);
+    if (det == 0) return false;
+    const Real inv = Real(1) / det;
+    const Vec3<Real> T = o - p0;
+    const Real b1 = dot(T, P) * inv;
+    if (b1 < 0 || b1 > 1) return false;
+    const Vec3<Real> Q = cross(T, e1);
+    const Real b2 = dot(d, Q) * inv;
+    if (b2 < 0 || b1 + b2 > 1) return false;
+    const Real t = dot(e2, Q) * inv;
+    if (!(t > tmin && t < tmax)) return false;
+    h = {t, Real(1) - b1 - b2, b1, b2};
+    return true;
+}
+
+// Per-ray constants of the watertight test.
+template <typename Real>
+struct WatertightRay {
+    Vec3<Real> o;
+    int kx, ky, kz;
+    Real Sx, Sy, Sz;
+
+    WatertightRay(const Vec3<Real> &o_, const Vec3<Real> &d) : o(o_) {
+        kz = max_component_index(vabs(d));
+        kx = kz + 1 == 3 ? 0 : kz + 1;
+        ky = kx + 1 == 3 ? 0 : kx + 1;
+        Sx = -d[kx] / d[kz];
+        Sy = -d[ky] / d[kz];
+        Sz = Real(1) / d[kz];
+    }
+};
+
+// a*b - c*d for the edge functions (see the header comment for why float goes through double).
+inline float edge_function(float a, float b, float c, float d) {
+    return float(double(a) * double(b) - double(c) * double(d));
+}
+inline double edge_function(double a, double b, double c, double d) { return a * b - c * d; }
+
+template <typename Real>
+inline bool intersect_triangle_watertight(const WatertightRay<Real> &wr, const Vec3<Real> &p0,
+                                          const Vec3<Real> &p1, const Vec3<Real> &p2, Real tmin,
+                                          Real tmax, TriHit<Real> &h) {
+    // Translate, permute, shear.
+    const Vec3<Real> a = p0 - wr.o, b = p1 - wr.o, c = p2 - wr.o;
+    const Real az = a[wr.kz], bz = b[wr.kz], cz = c[wr.kz];
+    const Real ax = a[wr.kx] + wr.Sx * az, ay = a[wr.ky] + wr.Sy * az;
+    const Real bx = b[wr.kx] + wr.Sx * bz, by = b[wr.ky] + wr.Sy * bz;
+    const Real cx = c[wr.kx] + wr.Sx * cz, cy = c[wr.ky] + wr.Sy * cz;
+
+    const Real e0 = edge_function(bx, cy, by, cx);
+    const Real e1 = edge_function(cx, ay, cy, ax);
+    const Real e2 = edge_function(ax, by, ay, bx);
+    if ((e0 < 0 || e1 < 0 || e2 < 0) && (e0 > 0 || e1 > 0 || e2 > 0)) return false;
+    const Real det = e0 + e1 + e2;
+    if (det == 0) return false;
+
+    const Real z0 = az * wr.Sz, z1 = bz * wr.Sz, z2 = cz * wr.Sz;
+    const Real t_scaled = e0 * z0 + e1 * z1 + e2 * z2;
+    const Real inv_det = Real(1) / det;
+    const Real t = t_scaled * inv_det;
+    if (!(t > tmin && t < tmax)) return false;
+
+    // pbrt-v4: ensure t is conservatively greater than zero.
+    const Real max_zt = max_component(vabs(Vec3<Real>(z0, z1, z2)));
+    const Real delta_z = gamma<Real>(3) * max_zt;
+    const Real max_xt = max_component(vabs(Vec3<Real>(ax, bx, cx)));
+    const Real max_yt = max_component(vabs(Vec3<Real>(ay, by, cy)));
+    const Real delta_x = gamma<Real>(5) * (max_xt + max_zt);
+    const Real delta_y = gamma<Real>(5) * (max_yt + max_zt);
+    const Real delta_e = Real(2) * (gamma<Real>(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
+    const Real max_e = max_component(vabs(Vec3<Real>(e0, e1, e2)));
+    const Real delta_t = Real(3) * (gamma<Real>(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) *
+                         std::abs(inv_det);
+    if (t <= delta_t) return false;
+
+    h = {t, e0 * inv_det, e1 * inv_det, e2 * inv_det};
+    return true;
+}
+
+// Hit point from barycentrics, its rounding-error bound and the stored geometric normal.
+template <typename Real>
+inline void triangle_hit_point(const Vec3<Real> &p0, const Vec3<Real> &p1, const Vec3<Real> &p2, Real b0,
+                               Real b1, Real b2, Vec3<Real> &p, Vec3<Real> &p_err, Vec3<Real> &ng) {
+    const Vec3<Real> q0 = b0 * p0, q1 = b1 * p1, q2 = b2 * p2;
+    p = q0 + q1 + q2;
+    p_err = gamma<Real>(7) * (vabs(q0) + vabs(q1) + vabs(q2));
+    ng = normalize(cross(p1 - p0, p2 - p0));
+}
+
+}  // namespace rc
