@@ -20,8 +20,8 @@ camera (camera.py). Conversions follow ../shared/docs/blender-conversions.md.
 
 Shapes: meshes are unwelded (3 vertices per triangle, float32 positions) so our per-corner
 normals become Mitsuba vertex normals; a flat mesh (corner normals equal to the face normal) gets
-no vertex normals and uses Mitsuba's face normals. Planes become ``rectangle``s of half-size
-``plane_half_size`` (default: 1e4 times the scene + camera extent).
+no vertex normals and uses Mitsuba's face normals. Planes become ring meshes (``plane_rings``) of
+radius ``plane_half_size`` (default: 2 (clip_end + scene/camera extent), beyond the far clip).
 """
 from __future__ import annotations
 
@@ -189,6 +189,31 @@ def _scene_extent(scene: Scene, camera) -> float:
     return float(max(np.abs(pts).max(), np.ptp(pts, axis=0).max(), 1.0))
 
 
+def plane_rings(point, normal, camera, radius: float, segments: int = 48,
+                growth: float = 1.15) -> np.ndarray:
+    """(T,3,3) triangles tiling the disk of ``radius`` on a plane, centred at the camera's foot
+    point, with rings whose width grows geometrically (counter-clockwise around ``normal``)."""
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    cam = np.asarray(camera.position, float)
+    h = float(np.dot(cam - point, n))
+    c = cam - h * n
+    fr = _frame_from_normal(n)
+    t, b = fr[:, 0], fr[:, 1]
+    r = [0.0, max(abs(h), 1e-3 * radius, 1e-6) * 0.25]
+    while r[-1] < radius:
+        r.append(r[-1] * growth)
+    ang = 2 * np.pi * np.arange(segments + 1) / segments
+    ring = lambda rad: c + rad * (np.cos(ang)[:, None] * t + np.sin(ang)[:, None] * b)
+    tris = []
+    inner = ring(r[1])
+    tris += [np.stack([np.broadcast_to(c, (segments, 3)), inner[:-1], inner[1:]], 1)]
+    for r0, r1 in zip(r[1:-1], r[2:]):
+        a, bb = ring(r0), ring(r1)
+        tris.append(np.stack([a[:-1], bb[:-1], bb[1:]], 1))
+        tris.append(np.stack([a[:-1], bb[1:], a[1:]], 1))
+    return np.concatenate(tris)
+
+
 def convert(scene: Scene, camera, plane_half_size: float | None = None) -> MitsubaScene:
     mi, _ = import_mitsuba()
     notes: list[str] = []
@@ -232,18 +257,16 @@ def convert(scene: Scene, camera, plane_half_size: float | None = None) -> Mitsu
         geo[f"sphere_{k}"] = d
         info[f"sphere_{k}"] = (int(scene.sphere_object[k]), m)
     if scene.num_planes:
-        R = plane_half_size or 1e4 * _scene_extent(scene, camera)
-        notes.append(f"planes: infinite planes become rectangles of half-size {R:.3g}")
+        notes.append("planes: infinite planes become ring meshes around the camera's foot point "
+                     "(tiles grow with distance, so float32 hit points keep ~1e-7 relative "
+                     "accuracy; a single huge rectangle loses ~1e-7 x its size)")
     for k in range(scene.num_planes):
         m = int(scene.plane_material[k])
-        M = np.eye(4)
-        M[:3, :3] = _frame_from_normal(scene.plane_normal[k]) @ np.diag([R, R, 1.0])
-        M[:3, 3] = scene.plane_point[k]
-        d = {"type": "rectangle", "to_world": _matrix(M), "bsdf": _bsdf(scene, m)}
-        if _emitter(scene, m):
-            d["emitter"] = _emitter(scene, m)
-        geo[f"plane_{k}"] = d
-        info[f"plane_{k}"] = (int(scene.plane_object[k]), m)
+        tri = plane_rings(scene.plane_point[k], scene.plane_normal[k], camera,
+                          plane_half_size or 2.0 * (camera.clip_end + _scene_extent(scene, camera)))
+        name = f"plane_{k}"
+        geo[name] = _mesh(mi, name, tri, None, _bsdf(scene, m), _emitter(scene, m))
+        info[name] = (int(scene.plane_object[k]), m)
     # --- lights -------------------------------------------------------------------------------
     lt = scene.lights
     light_ids, area = [], []

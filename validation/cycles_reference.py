@@ -1,0 +1,141 @@
+"""Blender's own Cycles (bpy module) as a pixel-centre reference. The only bpy user in validation/.
+
+``configure_pixel_centre(bscene, direct_only=True) -> list[str]`` sets Cycles to one sample at the
+pixel centre (samples 1, BOX filter of width 0.01 px, no denoising, no adaptive sampling, diffuse
+bounces 0 so diffuse surfaces get direct light only while glossy/transmission paths stay on),
+enables the Depth, Normal and Object Index passes, a 32-bit multilayer EXR output, and makes point
+and spot lights points (radius 0) and suns parallel (angle 0). It returns what it changed.
+
+``render_cycles(bscene, exr_path) -> CyclesPasses``: renders, then reads the EXR with OpenImageIO
+(each pass is one subimage ``ViewLayer.<Pass>``) into arrays with row 0 at the top:
+``rgb`` (H,W,3) f32 Combined, ``depth`` (H,W) f32 (Cycles writes 1e10 on background),
+``normal`` (H,W,3) f32, ``object_index`` (H,W) f32 (IndexOB = pass_index), ``hit`` (H,W) bool,
+``time_s``.
+
+``load_and_export(blend_path, res_scale) -> (Scene, camera, settings, warnings)`` opens a .blend and
+converts it with the add-on's exporter (``addon.export.export_scene``).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from raycast_core.scene import (LIGHT_AREA_DISK, LIGHT_AREA_RECT, MAT_DIFFUSE, Scene)
+
+
+@dataclass
+class CyclesPasses:
+    rgb: np.ndarray
+    depth: np.ndarray
+    normal: np.ndarray
+    object_index: np.ndarray
+    hit: np.ndarray
+    time_s: float
+
+
+def direct_light_comparable(scene: Scene) -> tuple[bool, str]:
+    """Whether Cycles' Combined is a deterministic reference for this scene, and why (not)."""
+    if np.any(scene.materials.kind != MAT_DIFFUSE):
+        return False, "specular materials: Cycles traces them stochastically with its own BSDFs"
+    if np.any(scene.materials.phong > 0):
+        return False, "Blinn-Phong highlights have no Cycles equivalent"
+    if np.any(np.isin(scene.lights.kind, [LIGHT_AREA_RECT, LIGHT_AREA_DISK])):
+        return False, "area lights: Cycles samples them randomly (1 spp is noise)"
+    return True, "diffuse materials under point/spot/sun lights: direct light is deterministic"
+
+
+def configure_pixel_centre(bscene, direct_only: bool = True, res_scale: float = 1.0) -> list:
+    import bpy
+    changes = []
+    r, c = bscene.render, bscene.cycles
+    r.engine = "CYCLES"
+    c.samples = 1
+    c.use_adaptive_sampling = False
+    c.use_denoising = False
+    c.pixel_filter_type = "BOX"
+    c.filter_width = 0.01
+    c.seed = 0
+    if direct_only:
+        c.diffuse_bounces = 0
+    r.use_border = False
+    if res_scale != 1.0:
+        r.resolution_percentage = max(1, int(round(r.resolution_percentage * res_scale)))
+    for vl in bscene.view_layers:
+        vl.use_pass_z = vl.use_pass_normal = vl.use_pass_object_index = True
+    s = r.image_settings
+    s.media_type = "MULTI_LAYER_IMAGE"
+    s.file_format = "OPEN_EXR_MULTILAYER"
+    s.color_depth = "32"
+    s.exr_codec = "ZIP"
+    for ob in bscene.objects:
+        if ob.type != "LIGHT":
+            continue
+        lt = ob.data
+        if lt.type in ("POINT", "SPOT") and lt.shadow_soft_size != 0:
+            changes.append(f"light '{ob.name}': radius {lt.shadow_soft_size:g} -> 0 (a point light)")
+            lt.shadow_soft_size = 0.0
+        if lt.type == "SUN" and lt.angle != 0:
+            changes.append(f"light '{ob.name}': sun angle {lt.angle:g} -> 0")
+            lt.angle = 0.0
+    return changes
+
+
+def read_multilayer_exr(path: str) -> dict:
+    """{subimage name: (H,W,C) float32 array} of a multilayer EXR (row 0 at the top)."""
+    import OpenImageIO as oiio
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        raise OSError(f"cannot open {path}: {oiio.geterror()}")
+    out = {}
+    try:
+        i = 0
+        while inp.seek_subimage(i, 0):
+            spec = inp.spec()
+            name = spec.get_string_attribute("name") or f"subimage{i}"
+            px = inp.read_image(0, spec.nchannels, oiio.FLOAT)
+            out[name] = np.asarray(px, np.float32).reshape(spec.height, spec.width, spec.nchannels)
+            i += 1
+    finally:
+        inp.close()
+    return out
+
+
+def _pass(layers: dict, name: str) -> np.ndarray:
+    for key, arr in layers.items():
+        if key.split(".", 1)[-1] == name:
+            return arr
+    raise KeyError(f"pass '{name}' not in the EXR (have {sorted(layers)})")
+
+
+def render_cycles(bscene, exr_path: str) -> CyclesPasses:
+    import bpy
+    bscene.render.filepath = str(exr_path)
+    t0 = time.perf_counter()
+    bpy.ops.render.render(write_still=True, scene=bscene.name)
+    dt = time.perf_counter() - t0
+    layers = read_multilayer_exr(str(exr_path))
+    rgb = _pass(layers, "Combined")[..., :3]
+    depth = _pass(layers, "Depth")[..., 0]
+    normal = _pass(layers, "Normal")[..., :3]
+    index = _pass(layers, "Object Index")[..., 0]
+    return CyclesPasses(rgb, depth, normal, index, depth < 1e9, dt)
+
+
+def load_and_export(blend_path: str, res_scale: float = 1.0):
+    """Opens ``blend_path`` and exports it with the add-on: (Scene, camera, settings, warnings)."""
+    import bpy
+    bpy.ops.wm.open_mainfile(filepath=str(blend_path))
+    import addon
+    try:
+        addon.register()
+    except ValueError:        # already registered in this process
+        pass
+    from addon.export import export_scene
+    bscene = bpy.context.scene
+    if res_scale != 1.0:
+        bscene.render.resolution_percentage = max(
+            1, int(round(bscene.render.resolution_percentage * res_scale)))
+    res = export_scene(bpy.context.evaluated_depsgraph_get(), bscene)
+    return res.scene, res.camera, res.settings, list(res.warnings)
