@@ -22,6 +22,14 @@ from raycast_core import Material
 GLOSSY_IDS = ("ShaderNodeBsdfAnisotropic", "ShaderNodeBsdfGlossy")
 
 
+def node_tree(idblock):
+    """The node tree in use: always in 5.0+ (``use_nodes`` is deprecated), else if use_nodes."""
+    import bpy
+    if bpy.app.version < (5, 0, 0) and not getattr(idblock, "use_nodes", True):
+        return None
+    return idblock.node_tree
+
+
 def _output_node(tree):
     outs = [n for n in tree.nodes if n.bl_idname == "ShaderNodeOutputMaterial"]
     for n in outs:
@@ -146,7 +154,7 @@ class MaterialExporter:
 
     def convert(self, mat) -> Material:
         name = mat.name
-        tree = mat.node_tree if getattr(mat, "use_nodes", True) else None
+        tree = node_tree(mat)
         if tree is None:
             c = tuple(mat.diffuse_color[:3])
             kind = "conductor" if getattr(mat, "metallic", 0.0) >= 0.5 else "diffuse"

@@ -6,12 +6,14 @@ in shared/docs/blender-conversions.md); without nodes, ``world.color``; no world
 """
 from __future__ import annotations
 
+from .materials import node_tree
+
 
 def world_color(world):
     warnings: list[str] = []
     if world is None:
         return (0.0, 0.0, 0.0), warnings
-    tree = world.node_tree if getattr(world, "use_nodes", True) else None
+    tree = node_tree(world)
     if tree is None:
         return tuple(world.color[:3]), warnings
     outs = [n for n in tree.nodes if n.bl_idname == "ShaderNodeOutputWorld"]
