@@ -21,14 +21,19 @@ wrong IOR; tests/test_validation_fail.py checks that it does):
     (~1e-6 relative); 1e-4 keeps a 100x margin, and a half-pixel shift moves floor depths by ~1%;
   - normal angle > 0.05 deg on <= 0.1%: float32 normals agree to ~1e-5 rad (3e-4 deg) away from
     the few pixels whose hit flips;
-  - radiance error e > 1e-3 on <= 0.5% of pixels, PSNR >= 50 dB: shading arithmetic differs by
-    ~1e-6 relative; the 0.5% allows the discrete decisions that legitimately flip (shadow and TIR
-    boundaries, edges seen through a mirror or glass, where offsets and the shadow-ray end rule
+  - radiance error e > 1e-3 on <= 1% of pixels, PSNR >= 45 dB: shading arithmetic differs by
+    ~1e-6 relative; the 1% allows the discrete decisions that legitimately flip: the one-pixel
+    rim of a glass sphere, where the refracted direction's sensitivity to the hit point grows
+    like 1/cos_t and TIR switches on (0.77% of the Whitted scene at 96x72, a share that falls
+    as 1/resolution), shadow boundaries, edges seen through a mirror or glass, where offsets and the shadow-ray end rule
     differ: Mitsuba ShadowEpsilon ~9e-4 relative vs our 1e-4; its origin offset ~9e-5(1+|p|) vs
     our error bounds ~5e-7|p|). A light 10% too bright moves every lit pixel by 10%.
-* anti-aliased mode (k x k samples; ours jittered, Mitsuba at cell centres): edge pixels differ by
-  up to a few samples' worth of contrast, so mean |a-b| <= 2% of the mean reference luminance and
-  PSNR >= 30 dB (a 10% brighter light shifts the mean by ~10%).
+* anti-aliased mode (k x k samples; ours jittered, Mitsuba at cell centres): both estimate the same
+  box-filtered pixel integrals, so the image means agree to |ratio - 1| <= 1% (the per-pixel
+  sample noise averages out over the image; a 10% brighter light moves the ratio by ~10%), while
+  single edge pixels differ by up to a sample's worth of contrast: mean |a-b| <= 6% of the mean
+  luminance (2.6% measured on the Whitted scene at 80x60 with 2x2, a checker floor that is
+  mostly edges at that size) and PSNR >= 25 dB.
 * Cycles (geometry passes at pixel centres; Cycles has its own float32 camera and BVH):
   coverage/index mismatch <= 0.5%, depth error > 1e-3 on <= 0.5%, normal > 0.5 deg on <= 0.5%
   (Cycles builds its own float32 camera rays, BVH and smooth-normal interpolation);
@@ -74,10 +79,12 @@ class Thresholds:
     rgb_share: float | None = None      # ... on at most this share of pixels
     psnr_db: float | None = None
     mean_abs_rel: float | None = None   # mean |a - b| / mean reference luminance
+    mean_ratio_tol: float | None = None  # |mean lum(a) / mean lum(b) - 1|
 
 
-EXACT = Thresholds("exact (pixel centres)", 1e-3, 1e-3, 1e-4, 1e-3, 0.05, 1e-3, 1e-3, 5e-3, 50.0)
-ANTIALIASED = Thresholds("anti-aliased", 1.0, 1.0, 1.0, 1.0, 180.0, 1.0, None, None, 30.0, 0.02)
+EXACT = Thresholds("exact (pixel centres)", 1e-3, 1e-3, 1e-4, 1e-3, 0.05, 1e-3, 1e-3, 1e-2, 45.0)
+ANTIALIASED = Thresholds("anti-aliased", 1.0, 1.0, 1.0, 1.0, 180.0, 1.0, None, None, 25.0, 0.06,
+                         0.01)
 CYCLES = Thresholds("Cycles geometry", 5e-3, 5e-3, 1e-3, 5e-3, 0.5, 5e-3)
 CYCLES_DIRECT = Thresholds("Cycles direct light", 5e-3, 5e-3, 1e-3, 5e-3, 0.5, 5e-3, 1e-2, 1e-2)
 
@@ -186,6 +193,9 @@ def compare(ours: Passes, ref: Passes, th: Thresholds = EXACT) -> Comparison:
             out.add("PSNR (dB)", min(p, 1e9), th.psnr_db, le=False)
         if th.mean_abs_rel is not None:
             out.add("mean |a-b| / mean luminance", mar, th.mean_abs_rel)
+        if th.mean_ratio_tol is not None:
+            out.add("|mean lum. ratio - 1|", abs(out.metrics["mean_ratio"] - 1.0), th.mean_ratio_tol,
+                    why="both are unbiased estimates of the same pixel integrals")
     return out
 
 

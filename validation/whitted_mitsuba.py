@@ -129,7 +129,8 @@ class WhittedMitsuba:
         """Direct radiance (N,3) of rays (o, d, maxt) and their children (list of tuples)."""
         mi, dr = self.mi, self.dr
         n = len(o)
-        ray = mi.Ray3f(self._p(o), self._v(d), mi.Float(maxt.astype(np.float32)))
+        ray = mi.Ray3f(self._p(o), self._v(d))        # Ray3f(o, d, x) would set the *time* to x
+        ray.maxt = mi.Float(np.minimum(maxt, 3e38).astype(np.float32))
         si = self.mscene.ray_intersect(ray)
         valid_m = si.is_valid()
         hit = np.array(valid_m, bool)

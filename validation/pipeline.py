@@ -1,0 +1,120 @@
+"""One scene through every renderer and comparison: ours, Mitsuba (Whitted + aov), optionally Cycles.
+
+``run_scene(name, scene, camera, settings, ...) -> SceneRun`` renders
+* ours: ``raycast_core.render`` at pixel centres (samples 1) and anti-aliased (aa_axis^2 samples,
+  box filter), optionally from a perturbed ``ours_scene`` / ``ours_camera`` (the harness's own
+  failure tests: Mitsuba and Cycles always see the true scene);
+* Mitsuba: the Whitted integrator at pixel centres and on an aa_axis x aa_axis grid of cell
+  centres, and the stock ``aov`` integrator;
+* Cycles: passes from a ``CyclesPasses`` the caller rendered (bpy stays in cycles_reference.py);
+and compares them (compare.py). ``SceneRun.passed`` is True when every comparison passes.
+Images in a SceneRun are (H,W,3) / (H,W) float32 arrays, row 0 at the top.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from raycast_core import RenderSettings, render
+from . import compare as C
+from .whitted_mitsuba import WhittedMitsuba
+
+
+@dataclass
+class SceneRun:
+    name: str
+    images: dict = field(default_factory=dict)        # label -> (H,W,3) linear rgb
+    comparisons: dict = field(default_factory=dict)   # label -> Comparison
+    times: dict = field(default_factory=dict)         # renderer -> seconds
+    notes: list = field(default_factory=list)
+    plan_text: str = ""
+    stats_text: str = ""
+    counts: dict = field(default_factory=dict)        # renderer -> ray counts
+
+    @property
+    def passed(self) -> bool:
+        return all(c.passed for c in self.comparisons.values())
+
+
+def _ours_passes(res) -> C.Passes:
+    return C.Passes(res.combined[..., :3], res.depth, res.normal, res.object_id)
+
+
+def _face_forward(n: np.ndarray, d: np.ndarray) -> np.ndarray:
+    s = np.where(np.einsum("...i,...i->...", n, d) > 0, -1.0, 1.0)
+    return n * s[..., None]
+
+
+def run_scene(name, scene, camera, settings: RenderSettings | None = None, aa_axis: int = 2,
+              cycles=None, ours_scene=None, ours_camera=None, progress=None) -> SceneRun:
+    """See the module docstring. ``progress(text)`` is called before each stage."""
+    say = progress or (lambda text: None)
+    settings = (settings or RenderSettings()).with_(samples=1)
+    run = SceneRun(name)
+    W, H = camera.width, camera.height
+
+    say("ours (pixel centres)")
+    t0 = time.perf_counter()
+    ours = render(ours_scene or scene, ours_camera or camera, settings)
+    run.times["ours"] = time.perf_counter() - t0
+    run.plan_text, run.stats_text = ours.plan.describe(), ours.stats.as_text()
+    run.counts["ours"] = dict(ours.stats.counts)
+    run.images["ours"] = ours.combined[..., :3]
+
+    say("Mitsuba Whitted (pixel centres)")
+    t0 = time.perf_counter()
+    engine = WhittedMitsuba(scene, camera, ours.plan)
+    run.times["mitsuba setup"] = time.perf_counter() - t0
+    run.notes += engine.notes
+    mit = engine.render(1)
+    run.times["mitsuba"] = mit.time_s
+    run.counts["mitsuba"] = mit.counts
+    run.images["mitsuba"] = mit.combined
+    run.comparisons["ours vs Mitsuba Whitted (exact)"] = C.compare(
+        _ours_passes(ours), C.Passes(mit.combined, mit.depth, mit.normal, mit.object_id), C.EXACT)
+
+    say("Mitsuba aov")
+    t0 = time.perf_counter()
+    aov = engine.aov()
+    run.times["mitsuba aov"] = time.perf_counter() - t0
+    jj, ii = np.mgrid[0:H, 0:W]
+    _, d, _ = engine.camera_rays(ii.ravel() + 0.5, jj.ravel() + 0.5)
+    n_ff = np.where(aov["hit"][..., None], _face_forward(aov["normal"], d.reshape(H, W, 3)), 0)
+    run.comparisons["ours vs Mitsuba aov (geometry)"] = C.compare(
+        C.Passes(None, ours.depth, ours.normal, ours.object_id),
+        C.Passes(None, aov["depth"], n_ff, aov["object_id"]), C.EXACT)
+
+    if aa_axis > 1:
+        say(f"ours anti-aliased ({aa_axis * aa_axis} spp)")
+        t0 = time.perf_counter()
+        ours_aa = render(ours_scene or scene, ours_camera or camera,
+                         settings.with_(samples=aa_axis * aa_axis, pixel_filter="box",
+                                        supersampling="ON"))
+        run.times["ours AA"] = time.perf_counter() - t0
+        run.images["ours AA"] = ours_aa.combined[..., :3]
+        say(f"Mitsuba anti-aliased ({aa_axis}x{aa_axis} cell centres)")
+        mit_aa = engine.render(aa_axis)
+        run.times["mitsuba AA"] = mit_aa.time_s
+        run.images["mitsuba AA"] = mit_aa.combined
+        run.comparisons["ours vs Mitsuba (anti-aliased)"] = C.compare(
+            C.Passes(ours_aa.combined[..., :3]), C.Passes(mit_aa.combined), C.ANTIALIASED)
+
+    if cycles is not None:
+        say("Cycles comparison")
+        from .cycles_reference import direct_light_comparable
+        run.times["cycles"] = cycles.time_s
+        run.images["cycles"] = cycles.rgb
+        pidx = ours.object_index.astype(np.int32)
+        ours_ids = np.where(ours.object_id >= 0, pidx, -1)
+        cyc_ids = np.where(cycles.hit, np.rint(cycles.object_index).astype(np.int32), -1)
+        direct, why = direct_light_comparable(ours_scene or scene)
+        run.notes.append(f"Cycles Combined {'compared' if direct else 'not compared'}: {why}")
+        th = C.CYCLES_DIRECT if direct else C.CYCLES
+        run.comparisons["ours vs Cycles"] = C.compare(
+            C.Passes(ours.combined[..., :3] if direct else None, ours.depth, ours.normal, ours_ids,
+                     ours.object_id >= 0),
+            C.Passes(cycles.rgb if direct else None, cycles.depth, cycles.normal, cyc_ids,
+                     cycles.hit), th)
+    return run
