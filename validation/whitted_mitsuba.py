@@ -99,7 +99,7 @@ class WhittedMitsuba:
         self.area_lights = []
         for l, d in self.ms.area_lights:
             sc = mi.load_dict(d)
-            self.area_lights.append((l, sc, float(sc.shapes()[0].surface_area()),
+            self.area_lights.append((l, sc, float(np.array(sc.shapes()[0].surface_area()).ravel()[0]),
                                      area_light_samples(scene, l)))
         self.env = self.mscene.environment()
 
@@ -121,8 +121,10 @@ class WhittedMitsuba:
         W, H = self.camera.width, self.camera.height
         pos = mi.Point2f(np.asarray(px, np.float32) / W, np.asarray(py, np.float32) / H)
         ray, _ = self.sensor.sample_ray(0.0, 0.0, pos, mi.Point2f(0.5, 0.5))
-        d = self._np3(ray.d)
-        return self._np3(ray.o), d / np.linalg.norm(d, axis=1, keepdims=True), np.array(ray.maxt)
+        n = len(np.atleast_1d(px))
+        d = self._np3(ray.d, n)
+        maxt = np.broadcast_to(np.array(ray.maxt, np.float64), (n,)).copy()
+        return self._np3(ray.o, n), d / np.linalg.norm(d, axis=1, keepdims=True), maxt
 
     # -- one wavefront ----------------------------------------------------------------------------
     def _shade(self, o, d, maxt, weight, counts):
