@@ -140,7 +140,6 @@ Vec3<Real> Shader<Real>::direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, 
                     if (cos_theta <= l.cos_half) falloff = 0;
                     else if (l.blend == 0) falloff = 1;
                     else falloff = smoothstep01((cos_theta - l.cos_half) / ((Real(1) - l.cos_half) * l.blend));
-                    if (falloff == 0) continue;
                     E = l.radiance * (falloff / (dist * dist));
                 } else if (area) {
                     const Real cos_l = -dot(wi, l.direction);
@@ -184,9 +183,10 @@ Vec3<Real> Shader<Real>::li(const Ray<Real> &ray, int depth, unsigned mask, cons
     const bool deeper = depth + 1 <= plan.max_depth;
     const TracerOptions &opt = tracer_.options();
     const Real eps = Real(opt.fixed_epsilon);
-    auto trace_child = [&](const Vec3<Real> &w, unsigned child_mask) {
+    // side: the direction whose sign against ngf picks the offset side (refraction: always -ngf).
+    auto trace_child = [&](const Vec3<Real> &w, const Vec3<Real> &side, unsigned child_mask) {
         Ray<Real> c;
-        c.o = offset_ray_origin(h.p, h.p_err, ngf, w, opt.offset, eps);
+        c.o = offset_ray_origin(h.p, h.p_err, ngf, side, opt.offset, eps);
         c.d = w;
         c.tmin = 0;
         c.tmax = std::numeric_limits<Real>::infinity();
@@ -198,7 +198,8 @@ Vec3<Real> Shader<Real>::li(const Ray<Real> &ray, int depth, unsigned mask, cons
     } else if (m.kind == kMatConductor) {
         if (plan.reflection && deeper && !all_zero(m.color)) {
             ++counts.reflection;
-            L += m.color * trace_child(reflect_dir(d, nsf, ngf), kVisReflection);
+            const Vec3<Real> rdir = reflect_dir(d, nsf, ngf);
+            L += m.color * trace_child(rdir, rdir, kVisReflection);
         }
     } else if (m.kind == kMatDielectric) {
         const Real eta = front ? Real(1) / m.ior : m.ior;
@@ -214,13 +215,14 @@ Vec3<Real> Shader<Real>::li(const Ray<Real> &ray, int depth, unsigned mask, cons
         }
         if (plan.reflection && deeper && F > 0) {
             ++counts.reflection;
-            L += F * trace_child(reflect_dir(d, nsf, ngf), kVisReflection);
+            const Vec3<Real> rdir = reflect_dir(d, nsf, ngf);
+            L += F * trace_child(rdir, rdir, kVisReflection);
         }
         const Vec3<Real> tint = (Real(1) - F) * m.color;
         if (plan.refraction && !tir && deeper && !all_zero(tint)) {
             const Vec3<Real> wt = normalize(eta * d + (eta * cos_i - cos_t) * nsf);
             ++counts.refraction;
-            L += tint * trace_child(wt, kVisTransmission);
+            L += tint * trace_child(wt, -ngf, kVisTransmission);
         }
     }
     return L;

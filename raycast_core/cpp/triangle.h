@@ -18,7 +18,7 @@
 //   float32: every edge function is computed as a difference of exact double products rounded once
 //   to float. That is exactly pbrt's double-precision fallback (which pbrt only takes when the
 //   float result is 0), applied always: the sign is then correct whenever the exact value
-//   is not tiny, and e(a,b) = -e(b,a) exactly. float64: plain products (pbrt has no fallback there).
+//   is not tiny, and e(a,b) = -e(b,a) exactly. float64: see edge_function(double) below.
 //   t = (e0 z0 + e1 z1 + e2 z2) / det, then rejected if t <= deltaT, pbrt's conservative rounding
 //   bound on t (so a hit that is "at the origin" up to rounding is never reported).
 //
@@ -80,7 +80,15 @@ struct WatertightRay {
 inline float edge_function(float a, float b, float c, float d) {
     return float(double(a) * double(b) - double(c) * double(d));
 }
-inline double edge_function(double a, double b, double c, double d) { return a * b - c * d; }
+// float64: when the rounded difference is within its own error bound (|r| <= 4 eps (|ab| + |cd|),
+// sign uncertain, including r == 0), it is recomputed from error-free products (fma gives the
+// exact rounding error of a product), so the sign is right there too.
+inline double edge_function(double a, double b, double c, double d) {
+    const double ab = a * b, cd = c * d, r = ab - cd;
+    if (std::abs(r) > 4.0 * machine_eps<double>() * (std::abs(ab) + std::abs(cd))) return r;
+    const double eab = std::fma(a, b, -ab), ecd = std::fma(c, d, -cd);
+    return (ab - cd) + (eab - ecd);
+}
 
 template <typename Real>
 inline bool intersect_triangle_watertight(const WatertightRay<Real> &wr, const Vec3<Real> &p0,
