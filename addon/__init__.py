@@ -28,7 +28,7 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 def _ensure_core_on_path():
     """Makes ``import raycast_core`` work; returns where it was found (for the render report)."""
     if importlib.util.find_spec("raycast_core") is not None:
-        return "installed"
+        return "importable"
     for where, path in (("vendored", os.path.join(_HERE, "vendor")),
                         ("repository", os.path.dirname(_HERE))):
         if os.path.isdir(os.path.join(path, "raycast_core")):

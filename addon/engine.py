@@ -43,7 +43,10 @@ def cpp_backend_error():
 def _write(rpass, img):
     """img (h, w) or (h, w, C), row 0 at the top -> rect (w*h, C), row 0 at the bottom."""
     a = np.ascontiguousarray(np.asarray(img, np.float32)[::-1])
-    rpass.rect.foreach_set(a.ravel())
+    try:
+        rpass.rect.foreach_set(a.ravel())          # 4.x/5.x: flat buffer, fastest
+    except TypeError:                              # 3.x: wants one item per pixel
+        rpass.rect = a.reshape(-1, rpass.channels)
 
 
 class WhittedRenderEngine(bpy.types.RenderEngine):

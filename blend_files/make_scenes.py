@@ -31,6 +31,7 @@ def new_scene(width=320, height=240, world=(0.0, 0.0, 0.0)):
     sc.render.image_settings.file_format = "PNG"
     sc.view_settings.view_transform = "Standard"
     sc.view_settings.look = "None"
+    sc.render.dither_intensity = 0.0       # PNGs are exact sRGB encodings of our linear values
     sc.frame_start = sc.frame_end = 1
     vl = sc.view_layers[0]
     vl.use_pass_z = vl.use_pass_normal = vl.use_pass_object_index = True
