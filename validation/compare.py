@@ -143,9 +143,17 @@ def normal_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
 
 
-def compare(ours: Passes, ref: Passes, th: Thresholds = EXACT) -> Comparison:
+def compare(ours: Passes, ref: Passes, th: Thresholds = EXACT, exclude=None) -> Comparison:
+    """``exclude`` (H,W) bool: pixels left out of every check (e.g. analytic spheres that the
+    reference renders as meshes); their share is reported as ``excluded_share``."""
     out = Comparison(th)
     ca, cb = ours.coverage(), ref.coverage()
+    keep = None
+    if exclude is not None:
+        keep = ~np.asarray(exclude, bool)
+        out.metrics["excluded_share"] = float(1.0 - keep.mean())
+        ca = ca & keep if ca is not None else None
+        cb = cb & keep if cb is not None else None
     both = None
     if ca is not None and cb is not None:
         mism = ca != cb
@@ -177,6 +185,8 @@ def compare(ours: Passes, ref: Passes, th: Thresholds = EXACT) -> Comparison:
                 th.normal_share, why="face-forwarded shading normal")
     if ours.rgb is not None and ref.rgb is not None:
         e = radiance_error(ours.rgb, ref.rgb)
+        if keep is not None:
+            e = np.where(keep, e, 0.0)
         out.heatmaps["radiance error e"] = e
         p = psnr(ours.rgb, ref.rgb)
         mean_ref = max(float(luminance(np.asarray(ref.rgb, np.float64)[..., :3]).mean()), 1e-6)

@@ -43,6 +43,9 @@ def direct_light_comparable(scene: Scene) -> tuple[bool, str]:
         return False, "Blinn-Phong highlights have no Cycles equivalent"
     if np.any(np.isin(scene.lights.kind, [LIGHT_AREA_RECT, LIGHT_AREA_DISK])):
         return False, "area lights: Cycles samples them randomly (1 spp is noise)"
+    if len(scene.lights) != 1:
+        return False, (f"{len(scene.lights)} lights: at 1 spp Cycles picks one light at random "
+                       "per sample (unbiased, but noise, not a pixel-exact reference)")
     return True, "diffuse materials under point/spot/sun lights: direct light is deterministic"
 
 
@@ -60,6 +63,9 @@ def configure_pixel_centre(bscene, direct_only: bool = True, res_scale: float = 
     if direct_only:
         c.diffuse_bounces = 0
     r.use_border = False
+    # A compositor tree (or the sequencer) would replace the passes by its own output.
+    r.use_compositing = False
+    r.use_sequencer = False
     if res_scale != 1.0:
         r.resolution_percentage = max(1, int(round(r.resolution_percentage * res_scale)))
     for vl in bscene.view_layers:
@@ -83,23 +89,30 @@ def configure_pixel_centre(bscene, direct_only: bool = True, res_scale: float = 
 
 
 def read_multilayer_exr(path: str) -> dict:
-    """{subimage name: (H,W,C) float32 array} of a multilayer EXR (row 0 at the top)."""
+    """{"<layer>.<pass>": (H,W,C) float32} of a multilayer EXR (row 0 at the top).
+
+    Blender writes either one subimage per pass (multi-part) or all channels in one part (e.g.
+    with the ZIP codec); channels are grouped by their name without the last ``.X`` component.
+    """
     import OpenImageIO as oiio
     inp = oiio.ImageInput.open(path)
     if inp is None:
         raise OSError(f"cannot open {path}: {oiio.geterror()}")
-    out = {}
+    groups: dict = {}
     try:
         i = 0
         while inp.seek_subimage(i, 0):
             spec = inp.spec()
-            name = spec.get_string_attribute("name") or f"subimage{i}"
-            px = inp.read_image(0, spec.nchannels, oiio.FLOAT)
-            out[name] = np.asarray(px, np.float32).reshape(spec.height, spec.width, spec.nchannels)
+            px = np.asarray(inp.read_image(0, spec.nchannels, oiio.FLOAT), np.float32)
+            px = px.reshape(spec.height, spec.width, spec.nchannels)
+            for c, cname in enumerate(spec.channelnames):
+                key = cname.rsplit(".", 1)[0] if "." in cname else (
+                    spec.get_string_attribute("name") or f"subimage{i}")
+                groups.setdefault(key, []).append(px[..., c])
             i += 1
     finally:
         inp.close()
-    return out
+    return {k: np.stack(v, -1) for k, v in groups.items()}
 
 
 def _pass(layers: dict, name: str) -> np.ndarray:

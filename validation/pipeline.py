@@ -112,9 +112,14 @@ def run_scene(name, scene, camera, settings: RenderSettings | None = None, aa_ax
         direct, why = direct_light_comparable(ours_scene or scene)
         run.notes.append(f"Cycles Combined {'compared' if direct else 'not compared'}: {why}")
         th = C.CYCLES_DIRECT if direct else C.CYCLES
+        # Analytic spheres are exported as spheres but Cycles renders the tessellated mesh.
+        sph = np.isin(ours.object_id, np.unique((ours_scene or scene).sphere_object))
+        if sph.any():
+            run.notes.append(f"Cycles: {sph.mean():.1%} of pixels show analytic spheres, which "
+                             "Cycles renders as their mesh: left out of the Cycles checks")
         run.comparisons["ours vs Cycles"] = C.compare(
             C.Passes(ours.combined[..., :3] if direct else None, ours.depth, ours.normal, ours_ids,
                      ours.object_id >= 0),
             C.Passes(cycles.rgb if direct else None, cycles.depth, cycles.normal, cyc_ids,
-                     cycles.hit), th)
+                     cycles.hit), th, exclude=sph)
     return run
