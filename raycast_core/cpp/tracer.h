@@ -83,7 +83,8 @@ public:
         pn_.resize(3 * s.P);
         pD_.resize(s.P);
         for (size_t i = 0; i < 3 * s.P; ++i) { pq_[i] = Real(s.plane_point[i]); pn_[i] = Real(s.plane_normal[i]); }
-        for (size_t i = 0; i < s.P; ++i) pD_[i] = -dot(load3<Real>(&pn_[3 * i]), load3<Real>(&pq_[3 * i]));
+        // D = -n.q from the float64 scene data, rounded once to Real (as the reference does).
+        for (size_t i = 0; i < s.P; ++i) pD_[i] = Real(-dot(load3<double>(s.plane_normal + 3 * i), load3<double>(s.plane_point + 3 * i)));
 
         // Bounded primitives for the BVH (boxes of the Real-precision data, in double).
         std::vector<BBoxD> boxes;
