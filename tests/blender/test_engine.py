@@ -31,6 +31,7 @@ def test_registration(blender_addon, bpy_module):
     for panel in ("RENDER_PT_format", "RENDER_PT_output", "DATA_PT_lens", "DATA_PT_EEVEE_light",
                   "EEVEE_MATERIAL_PT_surface", "EEVEE_WORLD_PT_surface"):
         assert "WHITTED_RAYCASTER" in getattr(bpy.types, panel).COMPAT_ENGINES, panel
+    bpy.ops.wm.read_factory_settings(use_empty=True)
     sc = bpy.context.scene
     sc.render.engine = "WHITTED_RAYCASTER"
     assert sc.whitted.samples == 1 and sc.whitted.backend == "cpp"
