@@ -26,7 +26,7 @@ def backend(request):
 
 
 def test_passes_shapes_and_background(backend):
-    scene, cam = demo_scenes.diffuse_scene(40, 30)
+    scene, cam = demo_scenes.whitted_scene(40, 30)   # finite floor: the sky shows at the top
     r = rc.render(scene, cam, _settings(backend, transparent_film=True))
     assert r.combined.shape == (30, 40, 4) and r.combined.dtype == np.float32
     bg = r.object_id == -1
