@@ -94,7 +94,11 @@ def rehit_rate(kind, M, precision, strategy, seed=0, K=100, R=4):
                                                      offset=strategy))
     d = target / np.linalg.norm(target, axis=1, keepdims=True)
     h = tr.intersect(np.zeros((K, 3)), d, np.zeros(K), np.full(K, np.inf))
-    assert np.all(h.prim_id >= 0)
+    # pbrt-v4's conservative t > δt test drops far triangles seen nearly edge-on in float32:
+    # δt ≈ 12 γ(5) M²/det, so at M = 1e4 (1e5) triangles with projected det < 0.04 (0.4) are
+    # rejected: 2 % (11 %) of these primary rays miss, the C++ core identically. Count hits only.
+    src = h.prim_id >= 0
+    assert src.mean() >= 0.85
     ng = h.geom_normal.astype(float)
     ngf = np.where(((d * ng).sum(1) < 0)[:, None], ng, -ng)
     rehits = total = 0
@@ -106,11 +110,11 @@ def rehit_rate(kind, M, precision, strategy, seed=0, K=100, R=4):
             o = offset_ray_origin(h.position, h.position_error, ngf.astype(tr.dtype),
                                   w.astype(tr.dtype), strategy, 1e-4)
             h2 = tr.intersect(o, w, np.zeros(K), np.full(K, np.inf))
-            same = h2.prim_id == h.prim_id
+            same = (h2.prim_id == h.prim_id) & src
             if kind == "sphere" and side == -1:
                 same &= h2.t < -(w * ngf).sum(1) * rad[h.prim_id]
             rehits += int(same.sum())
-            total += K
+            total += int(src.sum())
     return rehits / total
 
 
@@ -126,6 +130,29 @@ def test_case7_triangles_never_rehit(precision, strategy):
 def test_case7_error_bounds_spheres_planes_never_rehit(precision, kind):
     for M in (1, 1e2, 1e3, 1e4, 1e5):
         assert rehit_rate(kind, M, precision, "error_bounds") == 0, M
+
+
+@pytest.mark.parametrize("precision", ("float32", "float64"))
+def test_zero_error_hit_points_on_axis_aligned_triangles_do_not_rehit(precision):
+    # A floor in z = 0: every hit has position_error_z = 0, so the error-bound offset is 0 along z
+    # and the spawned origin stays in the plane; the triangle test's t > δt rule must reject it.
+    b = rc.SceneBuilder()
+    b.add_material(rc.Material())
+    b.add_object("floor")
+    V = np.array([[-5, -5, 0], [5, -5, 0], [5, 5, 0], [-5, 5, 0.0]])
+    b.add_mesh(V, [[0, 1, 2], [0, 2, 3]])
+    tr = rc.make_tracer(b.build(), rc.RenderSettings(backend="reference", precision=precision))
+    rng = np.random.default_rng(3)
+    n = 400
+    p = np.column_stack([rng.uniform(-4, 4, (n, 2)), np.zeros(n)])
+    w = rng.normal(size=(n, 3))
+    w[:, 2] = np.abs(w[:, 2]) * 0.05 + 1e-3          # grazing upward rays: x or y dominant
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    h = tr.intersect(p + [0, 0, 1], np.tile([0, 0, -1.0], (n, 1)), np.zeros(n), np.full(n, np.inf))
+    assert np.all(h.position_error[:, 2] == 0)
+    o = offset_ray_origin(h.position, h.position_error, h.geom_normal, w.astype(tr.dtype))
+    assert np.all(o[:, 2] == 0)                       # no offset at all along z
+    assert not tr.occluded(o, w, np.zeros(n), np.full(n, np.inf)).any()
 
 
 def test_case7_fixed_epsilon_fails_far_away_in_float32():

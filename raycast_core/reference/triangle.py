@@ -20,11 +20,16 @@ Out: ``triangle_t(o, d, tmin, tmax, p0, p1, p2, method) -> (t, b1, b2)`` each (N
   float32 values are exact, so the sign is always exact); in float64 mode a product difference whose
   sign is uncertain (|e| <= 4ε(|ab|+|cd|), including e = 0) is recomputed with error-free products
   (Dekker's TwoProduct). The shared edge gets the same sign from both triangles: no leaks.
-  t = (e0 z0 + e1 z1 + e2 z2)/det, tested strictly inside (tmin, tmax).
+  t = (e0 z0 + e1 z1 + e2 z2)/det, tested strictly inside (tmin, tmax), then rejected if
+  t <= δt, pbrt-v4's conservative bound on the rounding error of t (so a hit "at the origin up to
+  rounding" is never reported; this is what lets the error-bound offset be exactly 0 for a point
+  with zero error, e.g. on an axis-aligned triangle, without self-intersection).
 """
 from __future__ import annotations
 
 import numpy as np
+
+from .fp import gamma
 
 TRIANGLE_METHODS = ("watertight", "moller_trumbore")
 _SPLIT = 134217729.0          # 2^27 + 1, Veltkamp/Dekker splitting constant for float64
@@ -115,8 +120,24 @@ def _watertight(o, d, tmin, tmax, p0, p1, p2):
         det = e0 + e1 + e2
         ok = ~mixed & (det != 0)
         inv = dt.type(1) / np.where(ok, det, 1)
-        t = (e0 * (az * sz) + e1 * (bz * sz) + e2 * (cz * sz)) * inv
+        z0, z1, z2 = az * sz, bz * sz, cz * sz
+        t = (e0 * z0 + e1 * z1 + e2 * z2) * inv
         ok &= (t > tmin[rows, None]) & (t < tmax[rows, None])
+        # pbrt-v4 IntersectTriangle: t must exceed its own rounding-error bound δt (evaluated
+        # only for the candidates that passed every other test).
+        k = np.nonzero(ok)
+        if k[0].size:
+            g2, g3, g5 = (dt.type(gamma(n_, dt)) for n_ in (2, 3, 5))
+            amax = lambda a, b, c_: np.maximum(np.maximum(np.abs(a[k]), np.abs(b[k])), np.abs(c_[k]))
+            max_z, max_x, max_y = amax(z0, z1, z2), amax(ax, bx, cx), amax(ay, by, cy)
+            max_e = amax(e0, e1, e2)
+            delta_z = g3 * max_z
+            delta_x = g5 * (max_x + max_z)
+            delta_y = g5 * (max_y + max_z)
+            delta_e = dt.type(2) * (g2 * max_x * max_y + delta_y * max_x + delta_x * max_y)
+            delta_t = (dt.type(3) * (g3 * max_e * max_z + delta_e * max_z + delta_z * max_e)
+                       * np.abs(inv[k]))
+            ok[k] = t[k] > delta_t
         t_out[rows] = np.where(ok, t, np.array(np.inf, dt))
         b1_out[rows] = np.where(ok, e1 * inv, 0)
         b2_out[rows] = np.where(ok, e2 * inv, 0)
