@@ -80,3 +80,12 @@ def test_compare_metrics_basic():
     n = np.zeros((4, 4, 3)); n[..., 2] = 1
     m = n.copy(); m[0, 0] = (np.sin(0.01), 0, np.cos(0.01))
     assert C.normal_angle_deg(m, n)[0, 0] == pytest.approx(np.degrees(0.01), rel=1e-6)
+
+
+@pytest.mark.slow
+def test_cli_demo_full_resolution(tmp_path):
+    """The CLI on the bundled scenes at 160x120: exit code 0 and a report with both scenes."""
+    from validation.__main__ import main
+    assert main(["--demo", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "report.json").read_text())
+    assert [s["passed"] for s in data["scenes"]] == [True, True]

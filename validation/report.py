@@ -53,7 +53,8 @@ def _fmt(v: float) -> str:
     return f"{v:.3e}"
 
 
-_VMAX = {"radiance error e": 0.01, "depth relative error": 1e-4, "normal angle (deg)": 0.05,
+_VMAX = {"radiance error e": 0.01,  # the anti-aliased map saturates: edges differ by design
+         "depth relative error": 1e-4, "normal angle (deg)": 0.05,
          "coverage mismatch": 1.0}
 
 CSS = """body{font-family:sans-serif;margin:1.5em;background:#fafafa;color:#222}
