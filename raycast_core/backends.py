@@ -5,10 +5,18 @@ from .scene import Scene
 from .settings import RenderSettings
 
 
+def tracer_class(backend: str):
+    """The Tracer class of a backend ('cpp' or 'reference'); importing it may build the extension
+    (editable installs rebuild on import), so callers that time the BVH build import first."""
+    if backend == "reference":
+        from .reference.tracer import ReferenceTracer
+        return ReferenceTracer
+    if backend == "cpp":
+        from .backend_cpp import CppTracer
+        return CppTracer
+    raise ValueError(f"unknown backend {backend!r}; expected 'cpp' or 'reference'")
+
+
 def make_tracer(scene: Scene, settings: RenderSettings):
     """Returns a Tracer (intersect / occluded / shade, see docs/core-api.md) for ``settings.backend``."""
-    if settings.backend == "reference":
-        from .reference.tracer import ReferenceTracer
-        return ReferenceTracer(scene, settings)
-    from .backend_cpp import CppTracer
-    return CppTracer(scene, settings)
+    return tracer_class(settings.backend)(scene, settings)

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .backends import make_tracer
+from .backends import tracer_class
 from .plan import EffectPlan, plan_effects
 from .sampling import filter_radius, filter_weight, pixel_samples
 from .scene import Scene
@@ -119,8 +119,9 @@ def render(scene: Scene, camera, settings: RenderSettings | None = None, on_tile
     t_start = time.perf_counter()
     plan = plan_effects(scene, settings)
     stats.samples = plan.samples
+    tracer_cls = tracer_class(settings.backend)      # import (and any rebuild) is not timed
     t0 = time.perf_counter()
-    tracer = make_tracer(scene, settings)
+    tracer = tracer_cls(scene, settings)
     stats.times["build"] = time.perf_counter() - t0
     stats.times.update(camera_rays=0.0, trace_shade=0.0, reconstruct=0.0)
 
