@@ -560,3 +560,18 @@ def test_shade_simple_lambert_closed_form():
         assert r.hit.tolist() == [True, False] and r.t[0] == 1.0
         np.testing.assert_array_equal(r.normal[0], [0, 0, 1])       # face-forwarded towards the ray
         assert r.counts == {"camera": 2, "shadow": 1, "reflection": 0, "refraction": 0}
+
+
+def test_benchmark_tiny_runs(capsys):
+    """benchmarks/primary_rays.py --tiny finishes and prints a row per configuration."""
+    import importlib.util
+    import pathlib
+    path = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "primary_rays.py"
+    spec = importlib.util.spec_from_file_location("primary_rays", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main(["--tiny", "--sizes", "1000", "--reference-max", "0"]) == 0
+    out = capsys.readouterr().out
+    rows = [l for l in out.splitlines() if l.strip().startswith("960")]
+    assert len(rows) == 8     # 2 precisions x 2 triangle tests x 2 thread counts
+    assert all(float(r.split()[-2]) > 0 for r in rows)

@@ -188,11 +188,11 @@ private:
                    TriHit<Real> &h) const {
         const Real *g = &slot_geom_[9 * s];
         if (size_t(slot_id_[s]) < T_) {
-            const Vec3<Real> p0 = load3<Real>(g), p1 = load3<Real>(g + 3), p2 = load3<Real>(g + 6);
             if constexpr (TT == TriangleTest::watertight)
-                return intersect_triangle_watertight(wr, p0, p1, p2, r.tmin, limit, h);
+                return intersect_triangle_watertight(wr, g, r.tmin, limit, h);
             else
-                return intersect_triangle_mt(r.o, r.d, p0, p1, p2, r.tmin, limit, h);
+                return intersect_triangle_mt(r.o, r.d, load3<Real>(g), load3<Real>(g + 3), load3<Real>(g + 6),
+                                             r.tmin, limit, h);
         }
         h.b0 = h.b1 = h.b2 = 0;
         return intersect_sphere(opt_.sphere_test, r.o, r.d, load3<Real>(g), g[3], r.tmin, limit, h.t);

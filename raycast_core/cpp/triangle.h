@@ -59,17 +59,21 @@ inline bool intersect_triangle_mt(const Vec3<Real> &o, const Vec3<Real> &d, cons
     return true;
 }
 
-// Per-ray constants of the watertight test.
+// Per-ray constants of the watertight test: the axis permutation, the origin in permuted order
+// (ox, oy, oz = o[kx], o[ky], o[kz]) and the shear.
 template <typename Real>
 struct WatertightRay {
-    Vec3<Real> o;
     int kx, ky, kz;
+    Real ox, oy, oz;
     Real Sx, Sy, Sz;
 
-    WatertightRay(const Vec3<Real> &o_, const Vec3<Real> &d) : o(o_) {
+    WatertightRay(const Vec3<Real> &o, const Vec3<Real> &d) {
         kz = max_component_index(vabs(d));
         kx = kz + 1 == 3 ? 0 : kz + 1;
         ky = kx + 1 == 3 ? 0 : kx + 1;
+        ox = o[kx];
+        oy = o[ky];
+        oz = o[kz];
         Sx = -d[kx] / d[kz];
         Sy = -d[ky] / d[kz];
         Sz = Real(1) / d[kz];
@@ -90,16 +94,15 @@ inline double edge_function(double a, double b, double c, double d) {
     return (ab - cd) + (eab - ecd);
 }
 
+// v: the 9 coordinates p0, p1, p2 (x, y, z each), indexed directly by the permutation.
 template <typename Real>
-inline bool intersect_triangle_watertight(const WatertightRay<Real> &wr, const Vec3<Real> &p0,
-                                          const Vec3<Real> &p1, const Vec3<Real> &p2, Real tmin,
+inline bool intersect_triangle_watertight(const WatertightRay<Real> &wr, const Real *v, Real tmin,
                                           Real tmax, TriHit<Real> &h) {
     // Translate, permute, shear.
-    const Vec3<Real> a = p0 - wr.o, b = p1 - wr.o, c = p2 - wr.o;
-    const Real az = a[wr.kz], bz = b[wr.kz], cz = c[wr.kz];
-    const Real ax = a[wr.kx] + wr.Sx * az, ay = a[wr.ky] + wr.Sy * az;
-    const Real bx = b[wr.kx] + wr.Sx * bz, by = b[wr.ky] + wr.Sy * bz;
-    const Real cx = c[wr.kx] + wr.Sx * cz, cy = c[wr.ky] + wr.Sy * cz;
+    const Real az = v[wr.kz] - wr.oz, bz = v[3 + wr.kz] - wr.oz, cz = v[6 + wr.kz] - wr.oz;
+    const Real ax = (v[wr.kx] - wr.ox) + wr.Sx * az, ay = (v[wr.ky] - wr.oy) + wr.Sy * az;
+    const Real bx = (v[3 + wr.kx] - wr.ox) + wr.Sx * bz, by = (v[3 + wr.ky] - wr.oy) + wr.Sy * bz;
+    const Real cx = (v[6 + wr.kx] - wr.ox) + wr.Sx * cz, cy = (v[6 + wr.ky] - wr.oy) + wr.Sy * cz;
 
     const Real e0 = edge_function(bx, cy, by, cx);
     const Real e1 = edge_function(cx, ay, cy, ax);
