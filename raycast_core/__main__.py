@@ -14,6 +14,7 @@ import sys
 import time
 
 from . import demo_scenes
+from .backends import tracer_class
 from .image_io import write_image
 from .renderer import render
 from .settings import RenderSettings
@@ -34,13 +35,17 @@ def main(argv=None) -> int:
     scene, camera = SCENES[args.scene](args.width, args.height)
     settings = RenderSettings(samples=args.samples, backend=args.backend, precision=args.precision)
     t0 = time.perf_counter()
+    tracer_class(settings.backend)            # the one-off import (an editable build re-checks here)
+    t_import = time.perf_counter() - t0
+    t0 = time.perf_counter()
     result = render(scene, camera, settings)
     elapsed = time.perf_counter() - t0
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     write_image(args.out, result.combined)
     write_image(os.path.splitext(args.out)[0] + ".exr", result.combined)
     print(f"scene '{args.scene}' {args.width}x{args.height}, {settings.samples} spp, "
-          f"{args.backend} backend: {elapsed * 1e3:.0f} ms")
+          f"{args.backend} backend: {elapsed * 1e3:.0f} ms (plus {t_import * 1e3:.0f} ms one-off "
+          f"backend import)")
     print("effect plan:\n" + result.plan.describe())
     print(result.stats.as_text())
     print(f"wrote {args.out}")

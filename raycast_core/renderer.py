@@ -116,10 +116,10 @@ def render(scene: Scene, camera, settings: RenderSettings | None = None, on_tile
     W, H = int(camera.width), int(camera.height)
     _check_resolution(W, H)
     stats = RenderStats(backend=settings.backend)
+    tracer_cls = tracer_class(settings.backend)      # import (and any editable rebuild) is not timed
     t_start = time.perf_counter()
     plan = plan_effects(scene, settings)
     stats.samples = plan.samples
-    tracer_cls = tracer_class(settings.backend)      # import (and any rebuild) is not timed
     t0 = time.perf_counter()
     tracer = tracer_cls(scene, settings)
     stats.times["build"] = time.perf_counter() - t0

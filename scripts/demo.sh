@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The README's main job: set up (idempotent), render the bundled Whitted scene, and write its
-# Mitsuba cross-check report to out/report/index.html.
+# Mitsuba cross-check report to out/report/report.html.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
