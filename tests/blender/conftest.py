@@ -3,18 +3,14 @@
 ``blender_addon`` registers the add-on for the whole session; ``open_blend(name, pct)`` opens a
 scene from blend_files/ with the NumPy reference backend at a small size; ``render_to_exr``
 renders with the current engine and reads every pass of a 32-bit multilayer EXR back with
-OpenImageIO, flipped to row 0 at the top like raycast_core's images.
+OpenImageIO (row 0 at the top: EXR order, as in raycast_core).
 """
 import os
 import sys
 
-import numpy as np
 import pytest
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-BLEND_DIR = os.path.join(ROOT, "blend_files")
-SCENES = ["whitted", "cornell", "suzanne", "ortho", "portrait", "instancing", "diffuse_only",
-          "glass_block", "far_origin", "spots"]
+from blender_helpers import BLEND_DIR, ROOT, read_exr_passes  # noqa: F401
 
 
 @pytest.fixture(scope="session")
@@ -42,28 +38,6 @@ def open_blend(blender_addon, bpy_module):
         sc.whitted.backend = backend
         return sc
     return _open
-
-
-def read_exr_passes(path):
-    """{pass name: (H, W, C) float32 array, row 0 at the top} from a multilayer EXR."""
-    import OpenImageIO as oiio
-    inp = oiio.ImageInput.open(path)
-    assert inp is not None, oiio.geterror()
-    out = {}
-    try:
-        sub = 0
-        while inp.seek_subimage(sub, 0):
-            spec = inp.spec()
-            px = np.asarray(inp.read_image(0, spec.nchannels, "float"))
-            px = px.reshape(spec.height, spec.width, spec.nchannels)
-            for c, ch in enumerate(spec.channelnames):
-                parts = ch.split(".")            # ViewLayer.Pass.Channel
-                key = parts[-2] if len(parts) >= 2 else "Combined"
-                out.setdefault(key, []).append(px[..., c])
-            sub += 1
-    finally:
-        inp.close()
-    return {k: np.stack(v, -1) for k, v in out.items()}
 
 
 @pytest.fixture

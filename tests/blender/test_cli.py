@@ -12,7 +12,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import BLEND_DIR, ROOT
+from blender_helpers import BLEND_DIR, ROOT
 
 pytestmark = [pytest.mark.blender,
               pytest.mark.skipif(shutil.which("blender") is None, reason="no blender binary")]

@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import SCENES
+from blender_helpers import SCENES
 
 pytestmark = pytest.mark.blender
 
@@ -173,3 +173,25 @@ def test_bad_scene_no_camera(open_blend, bpy_module):
         bpy_module.ops.render.render()
     with pytest.raises(ExportError, match="no active camera"):
         export_scene(bpy_module.context.evaluated_depsgraph_get())
+
+
+@pytest.mark.parametrize("name", ["whitted", "cornell"])
+def test_cpp_backend_in_blender_agrees_with_reference(name, open_blend, render_to_exr):
+    """With the compiled core importable, the engine uses it (marker says cpp) and its Combined
+    pass matches the NumPy reference of the same export: both follow docs/core-api.md in
+    float32, so they may differ by rounding; a pixel may differ more where a ray grazes an edge
+    or a shadow boundary (allow 0.5 % of pixels)."""
+    import raycast_core as rc
+    from addon.engine import cpp_backend_error
+    why = cpp_backend_error()
+    if why is not None:
+        pytest.skip(f"C++ core not importable: {why}")
+    sc = open_blend(name, 20, backend="cpp")
+    passes = render_to_exr(sc, name)
+    marker = _engine().last_render
+    assert marker["backend"] == "cpp" and "error" not in marker
+    ex = _engine().last_export
+    ref = rc.render(ex.scene, ex.camera, ex.settings.with_(backend="reference"))
+    close = np.isclose(passes["Combined"], ref.combined, rtol=1e-3, atol=1e-4).all(-1)
+    assert close.mean() > 0.995, close.mean()
+    np.testing.assert_array_equal(passes["IndexOB"][..., 0], ref.object_index)

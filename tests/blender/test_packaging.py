@@ -14,7 +14,7 @@ import sys
 
 import pytest
 
-from conftest import BLEND_DIR, ROOT
+from blender_helpers import BLEND_DIR, ROOT
 
 pytestmark = pytest.mark.blender
 VENV_SITE = os.path.join(ROOT, ".venv", "lib", "python3.11", "site-packages")
