@@ -222,7 +222,7 @@ class OrthographicCamera(_CameraBase):
                    + ((x - 0.5) * ex)[:, None] * right[None, :])
         d = np.broadcast_to(direction, origins.shape).copy()
         n = len(x)
-        return CameraRays(origins, d, np.full(n, self.clip_start), np.full(n, self.clip_end))
+        return CameraRays(origins, d, np.full(n, float(self.clip_start)), np.full(n, float(self.clip_end)))
 
 
 @dataclass(frozen=True)
@@ -260,7 +260,7 @@ class PanoramicCamera(_CameraBase):
         x, y = self._xy(px, py, self.width, self.height)
         rot, eye = _rigid(self.world_from_camera)
         n = len(x)
-        tmax = np.full(n, self.clip_end)
+        tmax = np.full(n, float(self.clip_end))
         if self.panorama_type == "EQUIRECTANGULAR":
             lon = self.longitude_min + x * (self.longitude_max - self.longitude_min)
             lat = self.latitude_min + y * (self.latitude_max - self.latitude_min)
@@ -281,4 +281,4 @@ class PanoramicCamera(_CameraBase):
             tmax = np.where(valid, tmax, -np.inf)
         d = d_cam @ rot.T
         d /= np.linalg.norm(d, axis=1, keepdims=True)
-        return CameraRays(np.broadcast_to(eye, d.shape).copy(), d, np.full(n, self.clip_start), tmax)
+        return CameraRays(np.broadcast_to(eye, d.shape).copy(), d, np.full(n, float(self.clip_start)), tmax)

@@ -166,3 +166,13 @@ def test_other_camera_validation():
         rc.PanoramicCamera(latitude_min=1.0, latitude_max=0.0)
     with pytest.raises(CameraError, match="same length"):
         rc.PerspectiveCamera().generate_rays([0.5, 1.5], [0.5])
+
+
+def test_integer_clip_values_give_float_ray_bounds():
+    # Exporters and users may pass ints (clip_end=100); the ray bounds must still be float64.
+    import raycast_core as rc
+    for cam in (rc.OrthographicCamera(width=4, height=3, clip_start=0, clip_end=100),
+                rc.PerspectiveCamera(width=4, height=3, clip_start=1, clip_end=100),
+                rc.PanoramicCamera(width=4, height=3, clip_start=0, clip_end=100)):
+        rays = cam.generate_rays(*cam.pixel_centers())
+        assert rays.tmin.dtype == np.float64 and rays.tmax.dtype == np.float64
