@@ -37,6 +37,13 @@ def area_radiance(power, area: float, normalize: bool = True) -> np.ndarray:
     return np.asarray(power, float) / math.pi
 
 
+def area_radiance_legacy(power, area: float) -> np.ndarray:
+    """Area light in Blender < 4.0: L = Phi / (4 A) (the old Cycles kernel's 0.25 * inv_area)."""
+    if not area > 0:
+        raise ValueError("area light with zero area")
+    return np.asarray(power, float) / (4.0 * float(area))
+
+
 def rect_area(size_x: float, size_y: float, scale_x: float = 1.0, scale_y: float = 1.0) -> float:
     return abs(size_x * size_y * scale_x * scale_y)
 

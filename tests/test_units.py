@@ -44,3 +44,11 @@ def test_a_white_lambertian_plane_under_each_light_matches_the_doc():
     # 2 m: E = Φ/(4π)/4; 1000 W unit-square area light is not checked here (needs integration).
     E = units.point_intensity(units.blender_power(1000.0)) / 4.0
     np.testing.assert_allclose(E / math.pi, 1000 / (16 * math.pi ** 2), rtol=1e-15)
+
+
+def test_legacy_area_radiance_is_phi_over_4a():
+    # Blender < 4.0 (conversions doc, "Area, Blender < 4.0"): L = Phi / (4 A).
+    from raycast_core import units
+    assert np.allclose(units.area_radiance_legacy([8.0, 4.0, 2.0], 2.0), [1.0, 0.5, 0.25])
+    with pytest.raises(ValueError):
+        units.area_radiance_legacy([1, 1, 1], 0.0)

@@ -9,7 +9,7 @@ Power (raycast_core.units.blender_power): Phi = energy * color * temperature_col
 * sun: E = Phi W/m^2 (``units.sun_irradiance``), direction = M (0,0,-1);
 * area: L = Phi / (pi A) (``units.area_radiance``, ``normalize`` on 4.0+); Blender < 4.0 used
   L = Phi / (4 A) (old Cycles ``eval_fac = 0.25 * invarea``, shared/docs/blender-conversions.md),
-  i.e. units.area_radiance(Phi, A) * pi / 4. Half-axes u = M[:,0] size_x/2, v = M[:,1] size_y/2,
+  (units.area_radiance_legacy). Half-axes u = M[:,0] size_x/2, v = M[:,1] size_y/2,
   A = ``units.rect_area`` / ``units.disk_area`` with the object's axis scales; emits along -Z.
 The per-light shadow switch is ``light.use_shadow`` (Cycles' ``cast_shadow`` on 3.x).
 """
@@ -79,7 +79,7 @@ def light_from_object(ob, matrix: np.ndarray, version=(5, 0, 0), area_samples: i
         if version >= (4, 0, 0):
             radiance = units.area_radiance(phi, area, normalize=getattr(light, "normalize", True))
         else:
-            radiance = units.area_radiance(phi, area) * (math.pi / 4.0)   # Phi / (4 A)
+            radiance = units.area_radiance_legacy(phi, area)   # Phi / (4 A)
         spread = getattr(light, "spread", math.pi)
         if spread < math.pi - 1e-6:
             warnings.append(f"light '{name}': spread {math.degrees(spread):.3g} deg not "
