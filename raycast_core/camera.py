@@ -62,25 +62,20 @@ def _rigid(world_from_camera) -> tuple[np.ndarray, np.ndarray]:
     return r, m[:3, 3].copy()
 
 
-def _fit_extents(fit: str, width: int, height: int, pixel_aspect: tuple, size_x: float,
-                 size_y: float, sensor_size_fn) -> tuple[float, float]:
-    """(ex, ey) image-plane extents for Blender's sensor fit.
+def _fit_extents(fit: str, width: int, height: int, pixel_aspect: tuple, s: float) -> tuple[float, float]:
+    """(ex, ey) image-plane extents for Blender's sensor fit, ``s`` the size along the fitted axis
+    (sensor/lens for perspective, ortho_scale for orthographic, sensor mm for fisheye).
 
-    sensor_size_fn(fit_used) -> the size along the fitted axis (already divided by the lens for
-    perspective; the ortho scale for orthographic).
-    """
+    AUTO fits the larger of W*pax and H*pay; HORIZONTAL and VERTICAL fit that axis."""
     pax, pay = pixel_aspect
     aspect = (width * pax) / (height * pay)
-    if fit == "AUTO":
-        horizontal = width * pax >= height * pay
-        s = sensor_size_fn("AUTO")
-    elif fit == "HORIZONTAL":
-        horizontal = True
-        s = sensor_size_fn("HORIZONTAL")
-    else:
-        horizontal = False
-        s = sensor_size_fn("VERTICAL")
+    horizontal = fit == "HORIZONTAL" or (fit == "AUTO" and width * pax >= height * pay)
     return (s, s / aspect) if horizontal else (s * aspect, s)
+
+
+def _check_fit(fit: str) -> None:
+    if fit not in SENSOR_FITS:
+        raise CameraError(f"sensor_fit must be one of {SENSOR_FITS}, got {fit!r}")
 
 
 @dataclass(frozen=True)
@@ -152,8 +147,7 @@ class PerspectiveCamera(_CameraBase):
 
     def __post_init__(self):
         self._validate_common()
-        if self.sensor_fit not in SENSOR_FITS:
-            raise CameraError(f"sensor_fit must be one of {SENSOR_FITS}, got {self.sensor_fit!r}")
+        _check_fit(self.sensor_fit)
         for name in ("lens", "sensor_width", "sensor_height"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -167,9 +161,8 @@ class PerspectiveCamera(_CameraBase):
         return size / self.lens
 
     def extents(self) -> tuple[float, float]:
-        s = self.fitted_size()
         return _fit_extents(self.sensor_fit, self.width, self.height, self.pixel_aspect,
-                            s, s, lambda fit: s)
+                            self.fitted_size())
 
     def image_plane(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Seed notation, world space: eye e, corner c (bottom-left at distance 1), edges a, b."""
@@ -202,15 +195,13 @@ class OrthographicCamera(_CameraBase):
 
     def __post_init__(self):
         self._validate_common()
-        if self.sensor_fit not in SENSOR_FITS:
-            raise CameraError(f"sensor_fit must be one of {SENSOR_FITS}, got {self.sensor_fit!r}")
+        _check_fit(self.sensor_fit)
         if not (math.isfinite(self.ortho_scale) and self.ortho_scale > 0):
             raise CameraError(f"ortho_scale must be finite and > 0, got {self.ortho_scale}")
 
     def extents(self) -> tuple[float, float]:
-        s = self.ortho_scale
         return _fit_extents(self.sensor_fit, self.width, self.height, self.pixel_aspect,
-                            s, s, lambda fit: s)
+                            self.ortho_scale)
 
     def generate_rays(self, px, py) -> CameraRays:
         x, y = self._xy(px, py, self.width, self.height)
@@ -246,6 +237,7 @@ class PanoramicCamera(_CameraBase):
 
     def __post_init__(self):
         self._validate_common()
+        _check_fit(self.sensor_fit)
         if self.panorama_type not in ("EQUIRECTANGULAR", "FISHEYE_EQUISOLID"):
             raise CameraError(f"unsupported panorama type {self.panorama_type!r}")
         if not (self.latitude_max > self.latitude_min and self.longitude_max > self.longitude_min):
@@ -267,8 +259,7 @@ class PanoramicCamera(_CameraBase):
             d_cam = np.stack([np.cos(lat) * np.sin(lon), np.sin(lat), -np.cos(lat) * np.cos(lon)], 1)
         else:
             size = self.sensor_height if self.sensor_fit == "VERTICAL" else self.sensor_width
-            sw, sh = _fit_extents(self.sensor_fit, self.width, self.height, self.pixel_aspect,
-                                  size, size, lambda fit: size)
+            sw, sh = _fit_extents(self.sensor_fit, self.width, self.height, self.pixel_aspect, size)
             u = (x - 0.5) * sw
             v = (y - 0.5) * sh
             r = np.hypot(u, v)
