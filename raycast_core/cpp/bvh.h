@@ -1,35 +1,53 @@
 // bvh.h - bounding volume hierarchy over the bounded primitives (triangles and spheres; planes
-// are unbounded and tested outside it): node layout, binned-SAH build, ordered traversal.
+// are unbounded and tested outside it): binary build (binned SAH, parallel), a 4-wide collapse of
+// it that the traversal uses, and the ordered traversal.
 //
-// Layout (32 bytes per node, nodes in one array, root = node 0):
+// Binary layout (32 bytes per node, nodes in one array, root = node 0; kept for bvh_info and as
+// the input of the collapse):
 //   BBoxF box      24 bytes, float32 box rounded outwards (contains its primitives exactly)
-//   uint32 first   interior: index of the left child; the right child is first + 1 (siblings are
-//                  adjacent, so one cache line holds both boxes the traversal tests together);
-//                  leaf: first slot in the primitive order array
+//   uint32 first   interior: index of the left child (right = first + 1); leaf: first slot
 //   uint16 count   0 = interior node; > 0 = number of primitives in the leaf (<= kMaxLeafSize)
-//   uint8  vis     OR of the visibility flags of every primitive below: a query whose mask shares
-//                  no bit with it skips the subtree
-// Primitive slots: Bvh::order[slot] = index of the primitive in the build input; the leaf with
-// (first, count) owns the slots [first, first + count). The tracer stores the primitive data in
-// slot order so that a leaf reads contiguous memory.
+//   uint8  vis     OR of the visibility flags of every primitive below
+// Primitive slots: Bvh::order[slot] = index of the primitive in the build input; a leaf with
+// (first, count) owns the slots [first, first + count). The tracer stores primitive data in slot
+// order so that a leaf reads contiguous memory.
 //
 // Build (bvh.cpp): top-down binned SAH (Wald 2007; pbrt-v4 BVHAggregate::buildRecursive), 16
-// centroid bins on each axis, cost = 1 (traversal) + sum_i A_i/A N_i (intersections); a node
-// becomes a leaf when that is no cheaper and it has <= kMaxLeafSize primitives. Deterministic:
-// sequential, and std::partition only depends on its input. Depth is capped (median splits past
-// kSahDepth) so the traversal stack of kStackSize entries cannot overflow.
+// centroid bins on each axis (one pass bins all three axes), cost = 1 (traversal) + sum_i A_i/A N_i;
+// a node becomes a leaf when that is no cheaper and it has <= kMaxLeafSize primitives. Depth is
+// capped (median splits past kSahDepth) so the traversal stacks cannot overflow. Parallel: the
+// subtrees below the first kParDepth levels (of >= kParMin primitives) are built as separate
+// tasks into their own node arrays and merged in a fixed order, so the result is the same node
+// array whatever the thread count (tasks only run on threads when threads > 1).
 //
-// Traversal: the ray enters the root if its box is hit in [tmin, limit]; an interior node tests
-// both children, descends into the nearer one and pushes the other with its entry distance;
-// popped nodes whose entry distance is beyond the current limit are skipped. `limit` is a
-// reference: the leaf callback shrinks it as closer hits are found (closest hit), or the callback
-// returns true to stop at the first hit (any hit / occlusion).
+// Wide layout (Bvh4Node, 128 bytes = two cache lines): the collapse (Wald et al. 2008, "Getting
+// rid of packets") replaces each binary interior node by up to 4 of its descendants, opening the
+// child with the largest surface area first. Per child c: box lo[axis][c], hi[axis][c] (SoA so that
+// one SSE register holds one bound of 4 boxes), ref (interior child: index of its Bvh4Node; leaf:
+// first slot), count (0 = interior) and vis (0 = empty child slot, never entered). The wide boxes
+// are exactly the binary nodes' boxes, and the slab test of one box is the same IEEE arithmetic
+// in the scalar and the SSE form (bbox.h), so the set of leaves a ray reaches can only grow
+// (intermediate boxes are skipped), never lose one: results (closest hit with the smallest-id tie
+// rule, any hit) are identical to the binary traversal.
+//
+// Traversal: an interior node tests its 4 child boxes in [tmin, limit]; the nearest hit child is
+// visited next, the others are pushed far to near with their entry distances; popped entries whose
+// entry distance is beyond the current limit are skipped. `limit` is a reference: the leaf
+// callback shrinks it as closer hits are found (closest hit), or returns true to stop (any hit).
 #pragma once
 
 #include <cstdint>
+#include <type_traits>
 #include <vector>
 
 #include "bbox.h"
+
+#if defined(__SSE2__) || defined(_M_X64)
+#include <emmintrin.h>
+#define RC_BVH_SSE 1
+#else
+#define RC_BVH_SSE 0
+#endif
 
 namespace rc {
 
@@ -42,58 +60,173 @@ struct BvhNode {
 };
 static_assert(sizeof(BvhNode) == 32, "BVH nodes must stay 32 bytes");
 
+struct alignas(64) Bvh4Node {
+    float lo[3][4], hi[3][4];
+    uint32_t ref[4];
+    uint8_t count[4];
+    uint8_t vis[4];
+    uint32_t pad[2];
+};
+static_assert(sizeof(Bvh4Node) == 128, "wide BVH nodes must stay 128 bytes");
+
 constexpr int kMaxLeafSize = 8;
 constexpr int kSahBins = 16;
 constexpr int kSahDepth = 48;
 constexpr int kStackSize = 128;
+constexpr int kWideStackSize = 3 * 80 + 4;  // depth <= kSahDepth + log2(2^32) (median splits)
+constexpr int kParDepth = 3;                // levels whose subtrees become build tasks
+constexpr uint32_t kParMin = 4096;          // smallest subtree built as a task
 
 struct Bvh {
     std::vector<BvhNode> nodes;
+    std::vector<Bvh4Node> wide;
     std::vector<uint32_t> order;
     int depth = 0;
+    uint8_t uniform_vis = 0;  // != 0: every primitive has exactly these visibility flags
 };
 
-// boxes: one per primitive (non-empty); vis: its visibility flags.
-Bvh build_bvh(const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &vis);
+// boxes: one per primitive (non-empty); vis: its visibility flags; threads: build workers (>= 1).
+Bvh build_bvh(const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &vis, int threads = 1);
 
-template <typename Real, typename Leaf>
-inline bool bvh_traverse(const std::vector<BvhNode> &nodes, const RayPre<Real> &ray, unsigned mask,
-                         const Real &limit, Leaf &&leaf) {
-    if (nodes.empty()) return false;
-    const BvhNode *N = nodes.data();
-    Real t_entry;
-    if (!(N[0].vis & mask) || !slab_test(N[0].box, ray, limit, t_entry)) return false;
-    uint32_t stack_node[kStackSize];
-    Real stack_t[kStackSize];
+// Per-ray constants of the child test, hoisted out of the traversal loop: near/far plane offsets
+// (in floats from Bvh4Node::lo) chosen by the direction signs, and (SSE) broadcast o and 1/d.
+template <typename Real>
+struct WideRay {
+    const RayPre<Real> &r;
+    int near[3], far[3];
+#if RC_BVH_SSE
+    __m128 o4[3], inv4[3], tmin4;
+#endif
+    explicit WideRay(const RayPre<Real> &ray) : r(ray) {
+        for (int i = 0; i < 3; ++i) {
+            near[i] = ray.neg[i] ? 12 + 4 * i : 4 * i;  // hi[i] : lo[i]
+            far[i] = ray.neg[i] ? 4 * i : 12 + 4 * i;
+#if RC_BVH_SSE
+            if constexpr (std::is_same_v<Real, float>) {
+                o4[i] = _mm_set1_ps(ray.o[i]);
+                inv4[i] = _mm_set1_ps(ray.inv_d[i]);
+            }
+#endif
+        }
+#if RC_BVH_SSE
+        if constexpr (std::is_same_v<Real, float>) tmin4 = _mm_set1_ps(ray.tmin);
+#endif
+    }
+};
+
+// Entry distances and hit bits of the 4 child boxes of n (bit c set: child c is entered).
+// kCheckVis false: every primitive is visible to the query (Bvh::uniform_vis & mask), so only empty
+// child slots must be skipped, and their boxes (lo = +inf, hi = -inf) fail the slab test anyway:
+// (+-inf - o) * inv_d is +inf for the near plane and -inf for the far one, whatever the sign of d.
+template <bool kCheckVis, typename Real>
+inline unsigned bvh4_children(const Bvh4Node &n, const WideRay<Real> &wr, unsigned mask, Real limit, Real t_entry[4]) {
+    unsigned bits = 15;
+    if constexpr (kCheckVis) {
+        bits = 0;
+        for (int c = 0; c < 4; ++c) bits |= unsigned((n.vis[c] & mask) != 0) << c;
+        if (!bits) return 0;
+    }
+    const float *box = &n.lo[0][0];
+#if RC_BVH_SSE
+    if constexpr (std::is_same_v<Real, float>) {
+        // _mm_max_ps(a, b) = a > b ? a : b and _mm_min_ps(a, b) = a < b ? a : b: the same
+        // NaN-keeps-the-old-bound selects as slab_test (bbox.h), lane by lane.
+        const __m128 widen = _mm_set1_ps(1.0f + 2.0f * gamma<float>(3));
+        __m128 t0 = wr.tmin4, t1 = _mm_set1_ps(limit);
+        for (int i = 0; i < 3; ++i) {
+            const __m128 tn = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(box + wr.near[i]), wr.o4[i]), wr.inv4[i]);
+            const __m128 tf =
+                _mm_mul_ps(_mm_mul_ps(_mm_sub_ps(_mm_load_ps(box + wr.far[i]), wr.o4[i]), wr.inv4[i]), widen);
+            t0 = _mm_max_ps(tn, t0);
+            t1 = _mm_min_ps(tf, t1);
+        }
+        _mm_storeu_ps(t_entry, t0);
+        return bits & unsigned(_mm_movemask_ps(_mm_cmple_ps(t0, t1)));
+    }
+#endif
+    const RayPre<Real> &ray = wr.r;
+    constexpr Real widen = Real(1) + Real(2) * gamma<Real>(3);
+    unsigned hit = 0;
+    for (int c = 0; c < 4; ++c) {
+        Real t0 = ray.tmin, t1 = limit;
+        for (int i = 0; i < 3; ++i) {
+            const Real tn = (Real(box[wr.near[i] + c]) - ray.o[i]) * ray.inv_d[i];
+            const Real tf = (Real(box[wr.far[i] + c]) - ray.o[i]) * ray.inv_d[i] * widen;
+            t0 = tn > t0 ? tn : t0;
+            t1 = tf < t1 ? tf : t1;
+        }
+        t_entry[c] = t0;
+        hit |= unsigned(t0 <= t1) << c;
+    }
+    return bits & hit;
+}
+
+template <bool kCheckVis, typename Real, typename Leaf>
+inline bool bvh_traverse_wide(const Bvh &bvh, const RayPre<Real> &ray, unsigned mask, const Real &limit, Leaf &leaf) {
+    const Bvh4Node *N = bvh.wide.data();
+    struct Entry {
+        uint32_t ref;
+        uint32_t count;  // 0: interior (ref = wide node); > 0: leaf (ref = first slot)
+        Real t;
+    };
+    Entry stack[kWideStackSize];
     int sp = 0;
-    uint32_t ni = 0;
+    Entry cur{0, 0, ray.tmin};
+    const WideRay<Real> wr(ray);
     for (;;) {
-        const BvhNode &n = N[ni];
-        if (n.count) {
-            if (leaf(n.first, unsigned(n.count))) return true;
+        if (cur.count) {
+            if (leaf(cur.ref, unsigned(cur.count))) return true;
         } else {
-            uint32_t a = n.first, b = n.first + 1;
-            Real ta, tb;
-            const bool ha = (N[a].vis & mask) && slab_test(N[a].box, ray, limit, ta);
-            const bool hb = (N[b].vis & mask) && slab_test(N[b].box, ray, limit, tb);
-            if (ha && hb) {
-                if (tb < ta) { std::swap(a, b); std::swap(ta, tb); }
-                stack_node[sp] = b;
-                stack_t[sp] = tb;
-                ++sp;
-                ni = a;
+            const Bvh4Node &n = N[cur.ref];
+            Real te[4];
+            unsigned bits = bvh4_children<kCheckVis>(n, wr, mask, limit, te);
+            if (bits) {
+                const int c0 = __builtin_ctz(bits);
+                bits &= bits - 1;
+                if (!bits) {  // one child: no stack traffic
+                    cur = Entry{n.ref[c0], n.count[c0], te[c0]};
+                    continue;
+                }
+                const int c1 = __builtin_ctz(bits);
+                bits &= bits - 1;
+                if (!bits) {  // two children: nearer first (ties: lower child index)
+                    const int a = te[c1] < te[c0] ? c1 : c0, b = a == c0 ? c1 : c0;
+                    stack[sp++] = Entry{n.ref[b], n.count[b], te[b]};
+                    cur = Entry{n.ref[a], n.count[a], te[a]};
+                    continue;
+                }
+                // Three or four: insertion sort near to far (ties by child index).
+                int idx[4] = {c0, c1, 0, 0}, k = 2;
+                if (te[c1] < te[c0]) { idx[0] = c1; idx[1] = c0; }
+                while (bits) {
+                    const int c = __builtin_ctz(bits);
+                    bits &= bits - 1;
+                    int j = k++;
+                    while (j > 0 && te[idx[j - 1]] > te[c]) { idx[j] = idx[j - 1]; --j; }
+                    idx[j] = c;
+                }
+                for (int j = k - 1; j > 0; --j) {
+                    const int c = idx[j];
+                    stack[sp++] = Entry{n.ref[c], n.count[c], te[c]};
+                }
+                cur = Entry{n.ref[idx[0]], n.count[idx[0]], te[idx[0]]};
                 continue;
             }
-            if (ha) { ni = a; continue; }
-            if (hb) { ni = b; continue; }
         }
         for (;;) {
             if (sp == 0) return false;
             --sp;
-            if (!(stack_t[sp] > limit)) break;  // still reachable: its entry is not past the limit
+            if (!(stack[sp].t > limit)) break;  // still reachable: its entry is not past the limit
         }
-        ni = stack_node[sp];
+        cur = stack[sp];
     }
+}
+
+template <typename Real, typename Leaf>
+inline bool bvh_traverse(const Bvh &bvh, const RayPre<Real> &ray, unsigned mask, const Real &limit, Leaf &&leaf) {
+    if (bvh.wide.empty()) return false;
+    if (bvh.uniform_vis & mask) return bvh_traverse_wide<false>(bvh, ray, mask, limit, leaf);
+    return bvh_traverse_wide<true>(bvh, ray, mask, limit, leaf);
 }
 
 }  // namespace rc

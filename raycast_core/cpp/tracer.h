@@ -20,6 +20,7 @@
 #include "offset.h"
 #include "plane.h"
 #include "sphere.h"
+#include "threads.h"
 #include "triangle.h"
 
 namespace rc {
@@ -114,7 +115,7 @@ public:
             bvis.push_back(vis_[T_ + i]);
             ids.push_back(int32_t(T_ + i));
         }
-        bvh_ = build_bvh(boxes, bvis);
+        bvh_ = build_bvh(boxes, bvis, resolve_threads(opt.threads));
         const size_t nslot = bvh_.order.size();
         slot_geom_.assign(9 * nslot, Real(0));
         slot_id_.resize(nslot);
@@ -211,7 +212,7 @@ private:
                 limit = next_float_up(t);
             }
         };
-        bvh_traverse(bvh_.nodes, r, mask, limit, [&](uint32_t first, unsigned count) {
+        bvh_traverse(bvh_, r, mask, limit, [&](uint32_t first, unsigned count) {
             for (size_t s = first; s < size_t(first) + count; ++s) {
                 if (!(slot_vis_[s] & mask)) continue;
                 TriHit<Real> h;
@@ -241,7 +242,7 @@ private:
         }
         const WatertightRay<Real> wr(ray.o, ray.d);
         const Real limit = ray.tmax;
-        return bvh_traverse(bvh_.nodes, r, mask, limit, [&](uint32_t first, unsigned count) {
+        return bvh_traverse(bvh_, r, mask, limit, [&](uint32_t first, unsigned count) {
             for (size_t s = first; s < size_t(first) + count; ++s) {
                 TriHit<Real> h;
                 if ((slot_vis_[s] & mask) && test_slot<TT>(s, r, wr, limit, h)) return true;
