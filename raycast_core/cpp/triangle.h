@@ -19,8 +19,12 @@
 //   to float. That is exactly pbrt's double-precision fallback (which pbrt only takes when the
 //   float result is 0), applied always: the sign is then correct whenever the exact value
 //   is not tiny, and e(a,b) = -e(b,a) exactly. float64: see edge_function(double) below.
-//   t = (e0 z0 + e1 z1 + e2 z2) / det, then rejected if t <= deltaT, pbrt's conservative rounding
-//   bound on t (so a hit that is "at the origin" up to rounding is never reported).
+//   t = (e0 z0 + e1 z1 + e2 z2) / det. A hit is kept at once when every vertex is conservatively in
+//   front of the origin (min z_i > gamma(3) max |z_i|: t is then a convex combination of positive
+//   z's); otherwise (the origin is on or next to the triangle) it is rejected if t <= deltaT,
+//   pbrt's conservative rounding bound on t (so a hit "at the origin" up to rounding is never
+//   reported). pbrt applies deltaT to every hit; for far triangles it grows like max|z|^2/det and
+//   rejected legitimate float32 hits (see intersect_triangle_watertight).
 //
 // Hit point (docs/core-api.md, pbrt-v4 Triangle::InteractionFromIntersection):
 //   p = b0 p0 + b1 p1 + b2 p2, error gamma(7) (|b0 p0| + |b1 p1| + |b2 p2|),
@@ -117,9 +121,20 @@ inline bool intersect_triangle_watertight(const WatertightRay<Real> &wr, const R
     const Real t = t_scaled * inv_det;
     if (!(t > tmin && t < tmax)) return false;
 
-    // pbrt-v4: ensure t is conservatively greater than zero.
+    // t must be conservatively greater than zero. All edge functions share a sign, so t is a convex
+    // combination of z0, z1, z2 (up to the final roundings): if every vertex is conservatively in
+    // front of the origin (min z > delta_z, the z's own rounding bound), t > 0 is certain and the
+    // hit is kept. Only otherwise (the triangle straddles the origin's z = 0 plane: the origin is
+    // on or next to the triangle, e.g. a secondary ray leaving its own surface) is pbrt-v4's
+    // delta_t bound needed. That bound grows like max_zt^2 / det (the vertex errors delta_x,
+    // delta_y are absolute, ~gamma(5) max_zt), so applied to a far triangle it rejected
+    // legitimate hits (float32, unit triangles at 1e4: 5 %; at 1e5: 42 %; at 1e6: all).
     const Real max_zt = max_component(vabs(Vec3<Real>(z0, z1, z2)));
     const Real delta_z = gamma<Real>(3) * max_zt;
+    if (std::min(std::min(z0, z1), z2) > delta_z) {
+        h = {t, e0 * inv_det, e1 * inv_det, e2 * inv_det};
+        return true;
+    }
     const Real max_xt = max_component(vabs(Vec3<Real>(ax, bx, cx)));
     const Real max_yt = max_component(vabs(Vec3<Real>(ay, by, cy)));
     const Real delta_x = gamma<Real>(5) * (max_xt + max_zt);

@@ -20,10 +20,15 @@ Out: ``triangle_t(o, d, tmin, tmax, p0, p1, p2, method) -> (t, b1, b2)`` each (N
   float32 values are exact, so the sign is always exact); in float64 mode a product difference whose
   sign is uncertain (|e| <= 4ε(|ab|+|cd|), including e = 0) is recomputed with error-free products
   (Dekker's TwoProduct). The shared edge gets the same sign from both triangles: no leaks.
-  t = (e0 z0 + e1 z1 + e2 z2)/det, tested strictly inside (tmin, tmax), then rejected if
-  t <= δt, pbrt-v4's conservative bound on the rounding error of t (so a hit "at the origin up to
-  rounding" is never reported; this is what lets the error-bound offset be exactly 0 for a point
-  with zero error, e.g. on an axis-aligned triangle, without self-intersection).
+  t = (e0 z0 + e1 z1 + e2 z2)/det, tested strictly inside (tmin, tmax). Since the e_i share a sign,
+  t is a convex combination of the z_i: if every vertex is conservatively in front of the origin
+  (min z_i > γ(3) max|z_i|) t > 0 is certain and the hit is kept. Otherwise (the origin is on or
+  next to the triangle) it is rejected if t <= δt, pbrt-v4's conservative bound on the rounding
+  error of t (so a hit "at the origin up to rounding" is never reported; this is what lets the
+  error-bound offset be exactly 0 for a point with zero error, e.g. on an axis-aligned triangle,
+  without self-intersection). pbrt applies δt to every hit, but δt grows like max|z|²/det (the
+  sheared vertex errors are absolute, ~γ(5) max|z|): in float32 that rejected legitimate hits on
+  far, near-edge-on triangles (unit triangles at 1e4: 5 %, 1e5: 42 %, 1e6: all).
 """
 from __future__ import annotations
 
@@ -132,12 +137,16 @@ def _watertight(o, d, tmin, tmax, p0, p1, p2):
             max_z, max_x, max_y = amax(z0, z1, z2), amax(ax, bx, cx), amax(ay, by, cy)
             max_e = amax(e0, e1, e2)
             delta_z = g3 * max_z
+            # Every vertex conservatively in front of the origin: t, a convex combination of the
+            # z's, is surely > 0 and the hit is kept without δt (which grows like max_z²/det and
+            # rejected legitimate far hits in float32).
+            front = np.minimum(np.minimum(z0[k], z1[k]), z2[k]) > delta_z
             delta_x = g5 * (max_x + max_z)
             delta_y = g5 * (max_y + max_z)
             delta_e = dt.type(2) * (g2 * max_x * max_y + delta_y * max_x + delta_x * max_y)
             delta_t = (dt.type(3) * (g3 * max_e * max_z + delta_e * max_z + delta_z * max_e)
                        * np.abs(inv[k]))
-            ok[k] = t[k] > delta_t
+            ok[k] = front | (t[k] > delta_t)
         t_out[rows] = np.where(ok, t, np.array(np.inf, dt))
         b1_out[rows] = np.where(ok, e1 * inv, 0)
         b2_out[rows] = np.where(ok, e2 * inv, 0)
