@@ -146,6 +146,9 @@ Vec3<Real> Shader<Real>::direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, 
                     if (cos_l <= 0) continue;
                     E = l.radiance * (cos_l * (l.area / Real(S * S)) / (dist * dist));
                 }
+                // Effect economy: a sample that contributes exactly nothing (outside a spot cone,
+                // zero power, E underflowed) traces no shadow ray.
+                if (all_zero(E)) continue;
                 if (trace && shadowed(h, ngf, wi, sun ? nullptr : &q, counts)) continue;
                 L += diffuse * E * cos_s;
                 if (m.has_phong) {

@@ -11,8 +11,8 @@
 // = perfect mirror tinted by color; dielectric = Fresnel-weighted mirror + refraction (TIR: all
 // reflection). Lights (LIGHT_*): point, spot (smoothstep blend), sun, area rect / disk with S x S
 // deterministic cell-centre samples (disk: Shirley-Chiu concentric map).
-// Light samples with cos <= 0 at the surface or at the area light are skipped before any shadow
-// ray is traced (a sample outside a spot cone still traces one, as the reference does). The
+// Light samples whose contribution is exactly zero (cos <= 0 at the surface or at the area light,
+// E == 0: outside a spot cone, zero power) are skipped before any shadow ray is traced. The
 // refracted ray's origin is offset to the -ngf side whatever the sign of t.ngf.
 //
 // Units: light.radiance holds W/sr (point, spot), W/m^2 (sun) or W/(m^2 sr) (area); results are

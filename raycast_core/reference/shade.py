@@ -76,6 +76,9 @@ class WhittedShader:
             K = ls.wi.shape[0]
             cos_s = np.einsum("kni,ni->kn", ls.wi, nsf)
             ok = ls.valid & (cos_s > 0) & (np.einsum("kni,ni->kn", ls.wi, ngf64) > 0)
+            # Effect economy: a sample with E exactly 0 (outside a spot cone, zero power)
+            # contributes nothing, so it traces no shadow ray either.
+            ok &= np.any(ls.E != 0, axis=2)
             if plan.shadows and bool(plan.shadow_lights[l]):
                 kk, ii = np.nonzero(ok)
                 if kk.size:
