@@ -132,8 +132,6 @@ def _open(blend, out, threads):
     if scene.render.image_settings.file_format in MOVIE_FORMATS:
         raise SceneFailure(f"movie format {scene.render.image_settings.file_format}: a farm "
                            "renders image sequences (set an image format)")
-    if scene.camera is None:
-        raise SceneFailure(f"scene '{scene.name}' has no active camera")
     return scene
 
 
@@ -164,6 +162,8 @@ def _render(scene, f, path):
     """Renders frame f with our engine to exactly ``path``; returns the engine's marker."""
     import bpy
     scene.frame_set(f)
+    if scene.camera is None:                  # checked per frame: markers may bind cameras
+        raise SceneFailure(f"scene '{scene.name}' has no active camera at frame {f}")
     old = scene.render.filepath
     t0 = time.time()
     scene.pop("whitted_last_render", None)
