@@ -1,0 +1,132 @@
+"""Our C++ core vs Embree (embreex, robust mode): BVH build and float32 ray throughput.
+
+Same UV-sphere meshes (1k .. 1M triangles) in both, the same float32 ray batches (common.ray_batches:
+primary, shadow to a point light, reflection, incoherent), 1 and 2 threads, best of N. Hit counts
+are checked to agree (a few grazing rays may differ between two watertight-ish tests; the count of
+differing rays is printed). Embree is driven through embreex's single-ray API (rtcIntersect1 /
+rtcOccluded1 in a Cython loop); embreex holds the GIL in run() (measured: two Python
+threads are slower than one), so the Embree column for N threads is N x its one-thread rate (ideal
+scaling, an upper bound for Embree; marked "ideal"). Embree builds with its own TBB pool (all
+cores; embreex exposes no device config), ours with the tracer's thread count.
+
+    .venv/bin/python benchmarks/vs_embree.py [--tiny] [--sizes 1000 100000] [--res 512]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+
+import numpy as np
+
+from common import best_time, machine, markdown_table, mesh_scene, ray_batches, write_out
+
+
+def embree_available() -> bool:
+    try:
+        import embreex  # noqa: F401
+        return True
+    except ImportError:
+        return False
+
+
+class EmbreeRunner:
+    def __init__(self, verts, faces):
+        from embreex import rtcore_scene as rtcs
+        from embreex.mesh_construction import TriangleMesh
+        self.scene = rtcs.EmbreeScene(robust=True)
+        TriangleMesh(self.scene, np.ascontiguousarray(verts, np.float32), np.ascontiguousarray(faces, np.int32))
+        self.scene.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1.0]], np.float32))  # commit (build)
+
+    def run(self, o, d, tmax, occluded: bool, threads: int):
+        query = "OCCLUDED" if occluded else "INTERSECT"
+        dists = np.ascontiguousarray(np.where(np.isfinite(tmax), tmax, 1e30), np.float32)
+        if threads <= 1:
+            return self.scene.run(o, d, dists=dists.copy(), query=query)
+        parts = np.array_split(np.arange(len(o)), threads)
+        out = [None] * threads
+
+        def work(k):
+            i = parts[k]
+            out[k] = self.scene.run(o[i], d[i], dists=dists[i].copy(), query=query)
+        ts = [threading.Thread(target=work, args=(k,)) for k in range(threads)]
+        for t in ts:
+            t.start()
+        for t in ts:
+            t.join()
+        return np.concatenate(out)
+
+
+def embree_build_time(verts, faces, repeats):
+    return best_time(lambda: EmbreeRunner(verts, faces), repeats)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tiny", action="store_true", help="seconds: 1k and 10k triangles, 64^2 rays, best of 1")
+    ap.add_argument("--sizes", type=int, nargs="*")
+    ap.add_argument("--res", type=int)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--threads", type=int, nargs="*", default=[1, 2])
+    args = ap.parse_args(argv)
+    from raycast_core import RenderSettings
+    from raycast_core.backend_cpp import CppTracer
+    sizes = args.sizes or ([1000, 10000] if args.tiny else [1000, 10000, 100000, 1000000])
+    res = args.res or (64 if args.tiny else 512)
+    reps = 1 if args.tiny else args.repeats
+    have_embree = embree_available()
+    print(f"machine: {machine()}")
+    if not have_embree:
+        print("embreex not installed: only our numbers are printed (pip install embreex)")
+    batches = ray_batches(res)
+    build_rows, trace_rows = [], []
+    for size in sizes:
+        scene, v, f = mesh_scene(size)
+        T = scene.num_triangles
+        for th in args.threads:
+            ours_b = best_time(lambda: CppTracer(scene, RenderSettings(threads=th)), reps)
+            emb_b = embree_build_time(v, f, reps) if have_embree else float("nan")
+            build_rows.append((T, th, f"{ours_b * 1e3:.1f}", f"{emb_b * 1e3:.1f}", f"{emb_b / ours_b:.2f}"))
+            print(f"build T={T} threads={th}: ours {ours_b * 1e3:.1f} ms, embree {emb_b * 1e3:.1f} ms", flush=True)
+        tracer = CppTracer(scene, RenderSettings(threads=1))
+        emb = EmbreeRunner(v, f) if have_embree else None
+        for name, (o, d, t0, t1) in batches.items():
+            occl = name == "shadow"
+            n = len(o)
+            for th in args.threads:
+                tracer.threads = th
+                if occl:
+                    ours_fn = lambda: tracer.occluded(o, d, t0, t1)  # noqa: E731
+                    ours_hit = tracer.occluded(o, d, t0, t1)
+                else:
+                    ours_fn = lambda: tracer.intersect(o, d, t0, t1)  # noqa: E731
+                    ours_hit = tracer.intersect(o, d, t0, t1).prim_id >= 0
+                ours = n / best_time(ours_fn, reps) / 1e6
+                if emb is not None:
+                    # embreex returns primID (intersect) or 0 / -1 (occluded): -1 = no hit.
+                    e_hit = emb.run(o, d, t1, occl, 1) != -1
+                    diff = int(np.sum(e_hit != ours_hit))
+                    if th == 1:
+                        er = e1 = n / best_time(lambda: emb.run(o, d, t1, occl, 1), reps) / 1e6
+                    else:  # embreex holds the GIL in run(): the ideal th x one-thread rate
+                        er = th * e1
+                else:
+                    er, diff = float("nan"), -1
+                trace_rows.append((T, name, th, n, f"{ours:.2f}", f"{er:.2f}", f"{ours / er:.2f}",
+                                   int(ours_hit.sum()), diff))
+                print(f"T={T} {name:>10} threads={th}: ours {ours:.2f} Mrays/s, embree {er:.2f}, "
+                      f"ratio {ours / er:.2f}, hits {int(ours_hit.sum())}, differing {diff}", flush=True)
+    md = ["# Our core vs Embree (embreex, robust)", "", f"machine: {machine()}", "",
+          "## BVH build (ours: CppTracer construction incl. conversion; Embree: scene + mesh + commit)", "",
+          markdown_table(["triangles", "threads (ours)", "ours ms", "embree ms", "embree/ours (>1: we are faster)"],
+                         build_rows), "",
+          "## Trace throughput (float32, best of %d)" % reps, "",
+          markdown_table(["triangles", "rays", "threads", "N", "ours Mrays/s", "embree Mrays/s (2 threads: ideal 2x)", "ours/embree",
+                          "hits (ours)", "hit/miss differing"], trace_rows), ""]
+    path = write_out("vs_embree.md", "\n".join(md))
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
