@@ -19,6 +19,8 @@ BUILTIN_PANELS = (
     # light
     "DATA_PT_context_light", "DATA_PT_EEVEE_light", "DATA_PT_spot", "DATA_PT_area",
     "DATA_PT_EEVEE_light_shadow",
+    # previews (bl_use_preview): material and light
+    "MATERIAL_PT_preview", "DATA_PT_preview",
     # material
     "EEVEE_MATERIAL_PT_context_material", "EEVEE_MATERIAL_PT_surface", "MATERIAL_PT_custom_props",
     # world

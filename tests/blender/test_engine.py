@@ -26,7 +26,7 @@ def test_registration(blender_addon, bpy_module):
     bpy = bpy_module
     E = _engine()
     assert E.bl_idname == "WHITTED_RAYCASTER" and E.bl_label == "Whitted Raycaster"
-    assert E.bl_use_shading_nodes_custom is False and E.bl_use_preview is False
+    assert E.bl_use_shading_nodes_custom is False and E.bl_use_preview is True
     assert getattr(bpy.types, "WhittedRenderEngine", None) is E or E.is_registered
     for panel in ("RENDER_PT_format", "RENDER_PT_output", "DATA_PT_lens", "DATA_PT_EEVEE_light",
                   "EEVEE_MATERIAL_PT_surface", "EEVEE_WORLD_PT_surface"):
