@@ -61,8 +61,10 @@ def main(argv=None) -> int:
                 scene, camera, settings, notes = cr.load_and_export(item, args.res_scale)
                 import bpy
                 notes += cr.configure_pixel_centre(bpy.context.scene)
-                say("Cycles (pixel centres)")
-                cycles = cr.render_cycles(bpy.context.scene, str(out / f"{name}_cycles.exr"))
+                per_light = cr.direct_light_comparable(scene)[0]
+                say("Cycles (pixel centres" + (", once per light)" if per_light else ")"))
+                cycles = cr.render_cycles(bpy.context.scene, str(out / f"{name}_cycles.exr"),
+                                          per_light=per_light)
             run = run_scene(name, scene, camera, settings.with_(backend=args.backend),
                             aa_axis=args.aa, cycles=cycles, progress=say)
             run.notes = list(notes) + list(scene.warnings) + run.notes

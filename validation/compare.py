@@ -12,35 +12,42 @@ Radiance error per pixel: e = max_c |a_c - b_c| / (max_c b_c + floor), floor = 1
 reference luminance (so that near-black pixels are judged in absolute terms, not relative ones).
 
 Thresholds and why (the harness must fail a half-pixel camera shift, a light 10% too bright, a
-wrong IOR; tests/test_validation_fail.py checks that it does):
+wrong IOR; tests/test_validation_harness.py checks that it does). Nothing is tuned to results:
 
 * exact mode (one pixel-centre ray, the same Whitted rules, float32 both sides):
-  - coverage and object-id mismatch <= 0.1% of pixels: sensor rays agree to ~1e-6 rad, so a pixel
-    changes its first hit only when its centre lies within ~1e-5 px of a silhouette;
-  - depth relative error > 1e-4 on <= 0.1% of pixels: float32 hit distances carry some 10 ulps
-    (~1e-6 relative); 1e-4 keeps a 100x margin, and a half-pixel shift moves floor depths by ~1%;
-  - normal angle > 0.05 deg on <= 0.1%: float32 normals agree to ~1e-5 rad (3e-4 deg) away from
-    the few pixels whose hit flips;
-  - PSNR >= 30 dB: PSNR is dominated by discrete flips (k full-contrast pixels out of N give
-    ~10 log10(N/k) dB), so 30 dB bounds such flips to ~0.1% of the pixels (measured: 43.8 dB on
-    the Whitted scene at 160x120, 74.6 dB at 40x30);
-  - radiance error e > 1e-3 on <= 1% of pixels: shading arithmetic differs by
-    ~1e-6 relative; the 1% allows the discrete decisions that legitimately flip: the one-pixel
-    rim of a glass sphere, where the refracted direction's sensitivity to the hit point grows
-    like 1/cos_t and TIR switches on (0.75% of the Whitted scene at 40x30, a share that falls
-    as 1/resolution), shadow boundaries, edges seen through a mirror or glass, where offsets
-    and the shadow-ray end rule differ: Mitsuba ShadowEpsilon ~9e-4 relative vs our 1e-4; its origin offset ~9e-5(1+|p|) vs
-    our error bounds ~5e-7|p|). A light 10% too bright moves every lit pixel by 10%.
-* anti-aliased mode (k x k samples; ours jittered, Mitsuba at cell centres): both estimate the same
-  box-filtered pixel integrals, so the image means agree to |ratio - 1| <= 1% (the per-pixel
-  sample noise averages out over the image; a 10% brighter light moves the ratio by ~10%), while
-  single edge pixels differ by up to a sample's worth of contrast: mean |a-b| <= 6% of the mean
-  luminance (2.6% measured on the Whitted scene at 80x60 with 2x2, a checker floor that is
-  mostly edges at that size) and PSNR >= 25 dB.
-* Cycles (geometry passes at pixel centres; Cycles has its own float32 camera and BVH):
-  coverage/index mismatch <= 0.5%, depth error > 1e-3 on <= 0.5%, normal > 0.5 deg on <= 0.5%
-  (Cycles builds its own float32 camera rays, BVH and smooth-normal interpolation);
-  radiance only for direct-light diffuse scenes, e > 1e-2 on <= 1%.
+  - coverage and TRUE object-id mismatch <= 0.1% of pixels: sensor rays agree to ~1e-6 rad, so
+    a pixel changes its first hit only when its centre lies within ~1e-5 px of a silhouette.
+    An id mismatch where both depths agree within the depth tolerance is a TIE (a pixel centre
+    on the shared edge of coincident surfaces, e.g. two walls meeting): counted
+    (``id_tie_share``), not an error, and left out of the normal and radiance checks;
+  - depth error > 1e-4 |z| (+ an absolute bound from our float32 hit-point error bound,
+    pipeline.depth_abs_bound, which only matters far from the origin) on <= 0.1% of pixels:
+    float32 hit distances carry ~10 ulps (~1e-6 relative), 1e-4 keeps a 100x margin while a
+    half-pixel shift moves floor depths by ~1%;
+  - normal angle > 0.05 deg on <= 0.1%: float32 normals agree to ~1e-5 rad (3e-4 deg);
+  - radiance: first, MASKED pixels are left out, each mask with its share and reason in the
+    report: ``EDGE_WHY`` (first-hit coverage, object or material changes in the 8-neighbourhood
+    in EITHER render, plus id ties), the reference's secondary-path discontinuities
+    (whitted_mitsuba.py: a change of any significant branch's objects or shadow outcomes in the
+    8-neighbourhood) and convention differences (conventions.py). On every other pixel the
+    radiance is a continuous function of the ray, so the two renderers differ by rounding only:
+    e <= 1e-3 with NO exceptions (share 0). Why 1e-3: float32 shading arithmetic is ~1e-6
+    relative per bounce; the largest legitimate continuous term is Mitsuba's spawn offset
+    (1 + max|p|) 8.9e-5 along the normal, which moves secondary origins and hence 1/d^2 and
+    cosines by ~2 (1 + |p|) 8.9e-5 / d ~ 2e-4 for |p| ~ d ~ 5 (the bundled scenes): 1e-3 keeps
+    5x on that, while a light 10% too bright or a wrong IOR moves checked pixels by 1e-2..1e-1;
+  - PSNR over the checked pixels: ``PSNR_WHY``; a floor implied by the share check, listed
+    as a summary that a reader can compare with the usual image-quality scale.
+* anti-aliased mode (k x k samples): Mitsuba traces OUR stratified sample positions
+  (raycast_core.sampling.stratified_offsets), box filter on both sides, so every pixel is the
+  mean of k^2 exact-mode samples and the exact radiance rule applies, with every mask dilated by
+  one pixel (a sample lies up to half a pixel from the centre the masks were computed at).
+* Cycles (geometry passes at pixel centres; Cycles has its own float32 camera, BVH and smooth-
+  normal interpolation): coverage/true id mismatch <= 0.5%, depth > 1e-3 |z| on <= 0.5%,
+  normal > 0.5 deg on <= 0.5%. Radiance only on diffuse scenes under point/spot/sun lights,
+  rendered once per light (cycles_reference.py): Cycles' float32 light evaluation and its own
+  shading normals give ~1e-4; 1e-2 per pixel (share 0 outside silhouette/material edges)
+  leaves 100x, while a smoothstep/linear spot ramp mix-up is a 10..50% error.
 """
 from __future__ import annotations
 
@@ -69,6 +76,11 @@ class Passes:
         return None
 
 
+def implied_psnr_db(rgb_rel: float, rgb_share: float) -> float:
+    """PSNR floor implied by "e <= rgb_rel except on rgb_share of the pixels" (see PSNR_WHY)."""
+    return float(-10.0 * np.log10(rgb_share + (1.01 * rgb_rel) ** 2))
+
+
 @dataclass(frozen=True)
 class Thresholds:
     name: str
@@ -79,17 +91,27 @@ class Thresholds:
     normal_deg: float
     normal_share: float
     rgb_rel: float | None = None        # per-pixel error e limit ...
-    rgb_share: float | None = None      # ... on at most this share of pixels
-    psnr_db: float | None = None
-    mean_abs_rel: float | None = None   # mean |a - b| / mean reference luminance
-    mean_ratio_tol: float | None = None  # |mean lum(a) / mean lum(b) - 1|
+    rgb_share: float | None = None      # ... on at most this share of the checked pixels
+    edge_exclusion: bool = False        # leave discontinuity pixels out of the radiance checks
+
+    @property
+    def psnr_db(self) -> float | None:
+        if self.rgb_rel is None:
+            return None
+        return implied_psnr_db(self.rgb_rel, self.rgb_share)
 
 
-EXACT = Thresholds("exact (pixel centres)", 1e-3, 1e-3, 1e-4, 1e-3, 0.05, 1e-3, 1e-3, 1e-2, 30.0)
-ANTIALIASED = Thresholds("anti-aliased", 1.0, 1.0, 1.0, 1.0, 180.0, 1.0, None, None, 25.0, 0.06,
-                         0.01)
+RGB_REL = 1e-3
+RGB_SHARE = 0.0
+EXACT = Thresholds("exact (pixel centres)", 1e-3, 1e-3, 1e-4, 1e-3, 0.05, 1e-3, RGB_REL, RGB_SHARE,
+                   True)
+# Same sample positions on both sides (ours' stratified jitter, given to Mitsuba): each pixel is
+# the mean of k^2 exact-mode samples, so the exact rules hold per pixel.
+ANTIALIASED = Thresholds("anti-aliased (same sample positions)", 1.0, 1.0, 1.0, 1.0, 180.0, 1.0,
+                         RGB_REL, RGB_SHARE, True)
 CYCLES = Thresholds("Cycles geometry", 5e-3, 5e-3, 1e-3, 5e-3, 0.5, 5e-3)
-CYCLES_DIRECT = Thresholds("Cycles direct light", 5e-3, 5e-3, 1e-3, 5e-3, 0.5, 5e-3, 1e-2, 1e-2)
+CYCLES_DIRECT = Thresholds("Cycles direct light", 5e-3, 5e-3, 1e-3, 5e-3, 0.5, 5e-3, 1e-2, 0.0,
+                           True)
 
 
 @dataclass
@@ -107,6 +129,7 @@ class Comparison:
     checks: list = field(default_factory=list)
     metrics: dict = field(default_factory=dict)
     heatmaps: dict = field(default_factory=dict)
+    masked: list = field(default_factory=list)        # (name, why, share) of radiance masks
 
     @property
     def passed(self) -> bool:
@@ -146,18 +169,32 @@ def normal_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
 
 
-def compare(ours: Passes, ref: Passes, th: Thresholds = EXACT, exclude=None) -> Comparison:
-    """``exclude`` (H,W) bool: pixels left out of every check (e.g. analytic spheres that the
-    reference renders as meshes); their share is reported as ``excluded_share``."""
+def _masked_psnr(a, b, keep) -> float:
+    a, b = np.asarray(a, np.float64)[..., :3], np.asarray(b, np.float64)[..., :3]
+    return psnr(a[keep], b[keep]) if keep.any() else float("inf")
+
+
+def compare(ours: Passes, ref: Passes, th: Thresholds = EXACT, exclude=None, masks=(),
+            edges=None, depth_abs=0.0) -> Comparison:
+    """See the module docstring.
+
+    ``exclude`` (H,W) bool: pixels left out of every check (e.g. analytic spheres that the
+    reference renders as meshes), reported as ``excluded_share``. ``masks``: (name, why, (H,W)
+    bool) entries left out of the radiance checks only (convention differences, conventions.py),
+    each reported as ``masked: <name>``. ``edges`` (H,W) bool: discontinuity pixels (default:
+    computed from both renders' coverage and ids when ``th.edge_exclusion``). ``depth_abs``
+    (scalar or (H,W)): absolute depth tolerance added to ``th.depth_rel * |depth|``.
+    """
+    from .conventions import discontinuities
     out = Comparison(th)
     ca, cb = ours.coverage(), ref.coverage()
-    keep = None
+    keep = np.ones(np.shape(ours.rgb if ours.rgb is not None else ours.depth)[:2], bool)
     if exclude is not None:
         keep = ~np.asarray(exclude, bool)
         out.metrics["excluded_share"] = float(1.0 - keep.mean())
         ca = ca & keep if ca is not None else None
         cb = cb & keep if cb is not None else None
-    both = None
+    both, ties = None, np.zeros_like(keep)
     if ca is not None and cb is not None:
         mism = ca != cb
         out.metrics["coverage_mismatch_share"] = float(mism.mean())
@@ -165,20 +202,31 @@ def compare(ours: Passes, ref: Passes, th: Thresholds = EXACT, exclude=None) -> 
         out.add("coverage mismatch (share of pixels)", mism.mean(), th.coverage_share,
                 why="hit in one render, background in the other")
         both = ca & cb
-    if ours.ids is not None and ref.ids is not None and both is not None:
-        bad = both & (np.asarray(ours.ids) != np.asarray(ref.ids))
-        out.metrics["id_mismatch_share"] = float(bad.mean())
-        out.add("object id mismatch (share)", bad.mean(), th.id_share,
-                why="both hit, but different objects")
-        both = both & ~bad
-    if ours.depth is not None and ref.depth is not None and both is not None and both.any():
+    da = db = tol = None
+    if ours.depth is not None and ref.depth is not None:
         da, db = np.asarray(ours.depth, np.float64), np.asarray(ref.depth, np.float64)
+        tol = th.depth_rel * np.abs(db) + depth_abs
+    if ours.ids is not None and ref.ids is not None and both is not None:
+        diff = both & (np.asarray(ours.ids) != np.asarray(ref.ids))
+        if da is not None:
+            ties = diff & (np.abs(da - db) <= tol)
+        bad = diff & ~ties
+        out.metrics["id_tie_share"] = float(ties.mean())
+        out.metrics["id_mismatch_share"] = float(bad.mean())
+        out.add("object id mismatch, depths differ (share)", bad.mean(), th.id_share,
+                why=f"both hit different objects at different depths; {ties.mean():.3%} of pixels "
+                    "are ties (different ids, same depth within tolerance: a shared edge of "
+                    "coincident surfaces), not counted")
+        both = both & ~diff
+    if da is not None and both is not None and both.any():
         rel = np.where(both, np.abs(da - db) / np.maximum(np.abs(db), 1e-12), 0.0)
         out.metrics.update(depth_rel_max=float(rel.max()),
                            depth_rel_p99=float(np.percentile(rel[both], 99)))
         out.heatmaps["depth relative error"] = rel
-        out.add(f"depth rel. error > {th.depth_rel:g} (share)", (rel > th.depth_rel).mean(),
-                th.depth_share, why="Blender Z of the first hit")
+        over = both & (np.abs(da - db) > tol)
+        what = f"> {th.depth_rel:g} |z|" + (" + abs. bound" if np.any(depth_abs) else "")
+        out.add(f"depth error {what} (share)", over.mean(), th.depth_share,
+                why="Blender Z of the first hit")
     if ours.normal is not None and ref.normal is not None and both is not None and both.any():
         ang = np.where(both, normal_angle_deg(ours.normal, ref.normal), 0.0)
         out.metrics.update(normal_deg_max=float(ang.max()),
@@ -187,28 +235,38 @@ def compare(ours: Passes, ref: Passes, th: Thresholds = EXACT, exclude=None) -> 
         out.add(f"normal angle > {th.normal_deg:g} deg (share)", (ang > th.normal_deg).mean(),
                 th.normal_share, why="face-forwarded shading normal")
     if ours.rgb is not None and ref.rgb is not None:
-        e = radiance_error(ours.rgb, ref.rgb)
-        if keep is not None:
-            e = np.where(keep, e, 0.0)
+        rkeep = keep.copy()
+        skip = list(masks)
+        if edges is None and th.edge_exclusion and ca is not None and cb is not None:
+            edges = discontinuities(ca, ours.ids) | discontinuities(cb, ref.ids)
+        if edges is not None:
+            edges = np.asarray(edges, bool) | ties
+        if edges is not None:
+            skip.insert(0, ("silhouette/object-edge pixels", EDGE_WHY, edges))
+        for name, why, m in skip:           # shares are incremental: they add up
+            m = np.asarray(m, bool) & rkeep
+            out.metrics[f"masked: {name}"] = float(m.mean())
+            out.masked.append((name, why, float(m.mean())))
+            rkeep &= ~m
+        e = np.where(rkeep, radiance_error(ours.rgb, ref.rgb), 0.0)
         out.heatmaps["radiance error e"] = e
-        p = psnr(ours.rgb, ref.rgb)
-        mean_ref = max(float(luminance(np.asarray(ref.rgb, np.float64)[..., :3]).mean()), 1e-6)
-        mar = float(np.abs(np.asarray(ours.rgb, np.float64)[..., :3]
-                           - np.asarray(ref.rgb, np.float64)[..., :3]).mean() / mean_ref)
-        out.metrics.update(rgb_err_max=float(e.max()), rgb_err_p99=float(np.percentile(e, 99)),
-                           psnr_db=p, mean_abs_rel=mar,
-                           mean_ratio=float(luminance(np.asarray(ours.rgb, np.float64)[..., :3]).mean()
-                                            / mean_ref))
+        out.heatmaps["masked pixels"] = (~rkeep).astype(np.float64)
+        p = _masked_psnr(ours.rgb, ref.rgb, rkeep)
+        a3 = np.asarray(ours.rgb, np.float64)[..., :3][rkeep]
+        b3 = np.asarray(ref.rgb, np.float64)[..., :3][rkeep]
+        mean_ref = max(float(luminance(b3).mean()) if b3.size else 0.0, 1e-6)
+        out.metrics.update(checked_share=float(rkeep.mean()), rgb_err_max=float(e.max()),
+                           rgb_err_p99=float(np.percentile(e[rkeep], 99)) if rkeep.any() else 0.0,
+                           psnr_db=p, mean_abs_rel=float(np.abs(a3 - b3).mean() / mean_ref)
+                           if a3.size else 0.0,
+                           mean_ratio=float(luminance(a3).mean() / mean_ref) if a3.size else 1.0)
         if th.rgb_rel is not None:
-            out.add(f"radiance error > {th.rgb_rel:g} (share)", (e > th.rgb_rel).mean(),
-                    th.rgb_share, why="per-pixel relative error e")
+            out.add(f"radiance error > {th.rgb_rel:g} (share of pixels)", (e > th.rgb_rel).mean(),
+                    th.rgb_share, why=f"per-pixel relative error e on the {rkeep.mean():.1%} of "
+                                      "pixels not masked")
         if th.psnr_db is not None:
-            out.add("PSNR (dB)", min(p, 1e9), th.psnr_db, le=False)
-        if th.mean_abs_rel is not None:
-            out.add("mean |a-b| / mean luminance", mar, th.mean_abs_rel)
-        if th.mean_ratio_tol is not None:
-            out.add("|mean lum. ratio - 1|", abs(out.metrics["mean_ratio"] - 1.0), th.mean_ratio_tol,
-                    why="both are unbiased estimates of the same pixel integrals")
+            out.add("PSNR over the checked pixels (dB)", min(p, 1e9), th.psnr_db, le=False,
+                    why="implied by the share check: " + PSNR_WHY)
     return out
 
 
@@ -222,6 +280,13 @@ def heatmap_rgb(err: np.ndarray, vmax: float | None = None, cmap: str = "inferno
     rgba = matplotlib.colormaps[cmap](np.clip(err / vmax, 0.0, 1.0))
     return (rgba[..., :3] * 255 + 0.5).astype(np.uint8)
 
+
+EDGE_WHY = ("coverage, object or material changes within the 8-neighbourhood in either render, "
+            "or an id tie: a pixel-centre ray within rounding of such an edge may legitimately "
+            "land on either side, so its radiance is a discrete quantity, not a rounded one")
+PSNR_WHY = ("if all but a share s of the checked pixels have e <= r, with the error of the rest "
+            "clipped to the peak (99.9th percentile), then MSE <= peak^2 (s + (1.01 r)^2) (the "
+            "1.01 covers e's floor, 1% of the mean luminance): PSNR >= -10 log10(s + (1.01 r)^2)")
 
 # Convention differences, listed in every report (where they matter).
 KNOWN_DIFFERENCES = [

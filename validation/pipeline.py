@@ -12,14 +12,47 @@ Images in a SceneRun are (H,W,3) / (H,W) float32 arrays, row 0 at the top.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from raycast_core import RenderSettings, render
+from raycast_core.sampling import stratified_offsets
 from . import compare as C
+from . import conventions as CV
 from .whitted_mitsuba import WhittedMitsuba
+
+SIG_WHY = ("Mitsuba's path signature (objects hit along every reflection/refraction branch and "
+           "each shadow-ray outcome) changes within the 8-neighbourhood: a reflected or refracted "
+           "silhouette, a shadow boundary or a TIR switch, where a sample within rounding of the "
+           "boundary may take either branch")
+
+
+def recentre(scene, camera):
+    """(scene, camera, shift): both translated by -shift (shift = the camera position), in
+    float64. Whitted radiance, Blender Z, normals and ids are translation invariant; Mitsuba then
+    rounds coordinates to float32 near its origin and its spawn offset (1 + max|p|) 8.9e-5
+    stays ~1e-3 instead of 8.9 scene units at 1e5 (far_origin.blend)."""
+    shift = np.asarray(camera.position, np.float64)
+    lt = scene.lights
+    moved = dataclasses.replace(
+        scene, positions=scene.positions - shift, sphere_center=scene.sphere_center - shift,
+        plane_point=scene.plane_point - shift,
+        lights=dataclasses.replace(lt, position=lt.position - shift))
+    m = np.array(camera.world_from_camera, np.float64)
+    m[:3, 3] -= shift
+    return moved, dataclasses.replace(camera, world_from_camera=m), shift
+
+
+def depth_abs_bound(fh: dict, camera, precision: str) -> np.ndarray:
+    """(H,W) absolute error bound of our float32/64 Blender Z: gamma(10) (|p|_1 + |eye|_1),
+    i.e. our hit-point bound gamma(7) sum|b_i p_i| (core-api.md) plus the rounding of the ray
+    origin and of the projection (p - eye).forward (3 more operations)."""
+    eps = 2.0 ** -24 if precision == "float32" else 2.0 ** -53
+    gamma = 10 * eps / (1 - 10 * eps)
+    return gamma * (np.abs(fh["position"]).sum(-1) + np.abs(camera.position).sum())
 
 
 @dataclass
@@ -48,7 +81,8 @@ def _face_forward(n: np.ndarray, d: np.ndarray) -> np.ndarray:
 
 
 def run_scene(name, scene, camera, settings: RenderSettings | None = None, aa_axis: int = 2,
-              cycles=None, ours_scene=None, ours_camera=None, progress=None) -> SceneRun:
+              cycles=None, ours_scene=None, ours_camera=None, progress=None,
+              mitsuba_variant=None) -> SceneRun:
     """See the module docstring. ``progress(text)`` is called before each stage."""
     say = progress or (lambda text: None)
     settings = (settings or RenderSettings()).with_(samples=1)
@@ -63,17 +97,34 @@ def run_scene(name, scene, camera, settings: RenderSettings | None = None, aa_ax
     run.counts["ours"] = dict(ours.stats.counts)
     run.images["ours"] = ours.combined[..., :3]
 
+    fh = CV.first_hits(ours_scene or scene, ours_camera or camera, settings)
+    depth_abs = depth_abs_bound(fh, ours_camera or camera, settings.precision)
+    conv = CV.masks_for("mitsuba", ours_scene or scene, fh)
+    for name, why, m in conv:
+        run.notes.append(f"Mitsuba convention difference '{name}': {m.mean():.2%} of pixels "
+                         f"masked from its radiance checks. {why}")
+
     say("Mitsuba Whitted (pixel centres)")
     t0 = time.perf_counter()
-    engine = WhittedMitsuba(scene, camera, ours.plan)
+    m_scene, m_camera, shift = recentre(scene, camera)
+    engine = WhittedMitsuba(m_scene, m_camera, ours.plan, variant=mitsuba_variant)
     run.times["mitsuba setup"] = time.perf_counter() - t0
     run.notes += engine.notes
+    if np.abs(shift).max() > 1e3:
+        run.notes.append(f"Mitsuba renders the scene translated by {-shift} (exact in float64): "
+                         "its float32 coordinates and (1+max|p|) 8.9e-5 spawn offset are "
+                         "otherwise far too coarse here")
     mit = engine.render(1)
     run.times["mitsuba"] = mit.time_s
     run.counts["mitsuba"] = mit.counts
     run.images["mitsuba"] = mit.combined
+    sig_edges = CV._neighbour_differs(mit.signature)
+    masks = conv + [("secondary-path discontinuities", SIG_WHY, sig_edges)]
+    edges = (CV.discontinuities(ours.object_id >= 0, ours.object_id, ours.material_index)
+             | CV.discontinuities(mit.object_id >= 0, mit.object_id, mit.material_index))
     run.comparisons["ours vs Mitsuba Whitted (exact)"] = C.compare(
-        _ours_passes(ours), C.Passes(mit.combined, mit.depth, mit.normal, mit.object_id), C.EXACT)
+        _ours_passes(ours), C.Passes(mit.combined, mit.depth, mit.normal, mit.object_id), C.EXACT,
+        masks=masks, edges=edges, depth_abs=depth_abs)
 
     say("Mitsuba aov")
     t0 = time.perf_counter()
@@ -84,7 +135,7 @@ def run_scene(name, scene, camera, settings: RenderSettings | None = None, aa_ax
     n_ff = np.where(aov["hit"][..., None], _face_forward(aov["normal"], d.reshape(H, W, 3)), 0)
     run.comparisons["ours vs Mitsuba aov (geometry)"] = C.compare(
         C.Passes(None, ours.depth, ours.normal, ours.object_id),
-        C.Passes(None, aov["depth"], n_ff, aov["object_id"]), C.EXACT)
+        C.Passes(None, aov["depth"], n_ff, aov["object_id"]), C.EXACT, depth_abs=depth_abs)
 
     if aa_axis > 1:
         say(f"ours anti-aliased ({aa_axis * aa_axis} spp)")
@@ -94,12 +145,17 @@ def run_scene(name, scene, camera, settings: RenderSettings | None = None, aa_ax
                                         supersampling="ON"))
         run.times["ours AA"] = time.perf_counter() - t0
         run.images["ours AA"] = ours_aa.combined[..., :3]
-        say(f"Mitsuba anti-aliased ({aa_axis}x{aa_axis} cell centres)")
-        mit_aa = engine.render(aa_axis)
+        say(f"Mitsuba anti-aliased (our {aa_axis}x{aa_axis} stratified sample positions)")
+        jj, ii = np.mgrid[0:H, 0:W]
+        offsets = stratified_offsets(jj.ravel(), ii.ravel(), aa_axis * aa_axis, settings.seed)
+        mit_aa = engine.render(offsets=offsets)
         run.times["mitsuba AA"] = mit_aa.time_s
         run.images["mitsuba AA"] = mit_aa.combined
+        # A sub-pixel sample reaches half a pixel from the centre: every mask grows by a pixel.
+        edges = CV.dilate(edges)
         run.comparisons["ours vs Mitsuba (anti-aliased)"] = C.compare(
-            C.Passes(ours_aa.combined[..., :3]), C.Passes(mit_aa.combined), C.ANTIALIASED)
+            C.Passes(ours_aa.combined[..., :3]), C.Passes(mit_aa.combined), C.ANTIALIASED,
+            masks=[(n, w, CV.dilate(m)) for n, w, m in masks], edges=edges)
 
     if cycles is not None:
         say("Cycles comparison")
@@ -117,9 +173,14 @@ def run_scene(name, scene, camera, settings: RenderSettings | None = None, aa_ax
         if sph.any():
             run.notes.append(f"Cycles: {sph.mean():.1%} of pixels show analytic spheres, which "
                              "Cycles renders as their mesh: left out of the Cycles checks")
+        # Silhouettes/material edges of both, and the scene's secondary discontinuities (shadow
+        # boundaries are where they are for any correct renderer; Mitsuba's trace finds them).
+        cyc_edges = (CV.discontinuities(ours.object_id >= 0, ours.object_id, ours.material_index)
+                     | CV.discontinuities(cycles.hit, cyc_ids))
         run.comparisons["ours vs Cycles"] = C.compare(
             C.Passes(ours.combined[..., :3] if direct else None, ours.depth, ours.normal, ours_ids,
                      ours.object_id >= 0),
             C.Passes(cycles.rgb if direct else None, cycles.depth, cycles.normal, cyc_ids,
-                     cycles.hit), th, exclude=sph)
+                     cycles.hit), th, exclude=sph, edges=cyc_edges,
+            masks=[("secondary-path discontinuities", SIG_WHY, sig_edges)])
     return run

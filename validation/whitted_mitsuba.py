@@ -36,6 +36,8 @@ from raycast_core.scene import (LIGHT_AREA_DISK, LIGHT_AREA_RECT, LIGHT_SUN, MAT
 from .mitsuba_scene import convert, import_mitsuba
 
 BACKGROUND_DEPTH = 1e10
+_MIX = np.uint64(0x9E3779B97F4A7C15)      # odd 64-bit constants for the path-signature hash
+_MIX2 = np.uint64(0xBF58476D1CE4E5B9)
 
 
 @dataclass
@@ -48,6 +50,7 @@ class MitsubaRender:
     counts: dict
     time_s: float
     variant: str
+    signature: np.ndarray | None = None    # (H,W) uint64 path signature (pixel centres)
 
 
 def area_light_samples(scene: Scene, l: int) -> np.ndarray:
@@ -72,6 +75,8 @@ def _dot(a, b):
 
 
 class WhittedMitsuba:
+    signature_rel = 1e-3                 # = compare.RGB_REL (see trace)
+
     def __init__(self, scene: Scene, camera, plan, variant: str | None = None):
         self.mi, self.variant = import_mitsuba(variant)
         if not self.variant.startswith("llvm"):
@@ -161,8 +166,12 @@ class WhittedMitsuba:
         ctx = mi.BSDFContext()
         bsdf = si.bsdf(ray)
         diffuse = kind == MAT_DIFFUSE
+        vis = np.zeros(n, np.uint64)
         if np.any(diffuse):
-            L += self._direct(si, bsdf, ctx, diffuse, p, d, ngf, nsf, mat, counts)
+            Ld, vis = self._direct(si, bsdf, ctx, diffuse, p, d, ngf, nsf, mat, counts)
+            L += Ld
+        first["code"] = ((obj.astype(np.int64) + 2).astype(np.uint64) * _MIX
+                         + (mat.astype(np.int64) + 2).astype(np.uint64)) * _MIX2 + vis
         children = []
         plan = self.plan
         conductor, dielectric = kind == MAT_CONDUCTOR, kind == MAT_DIELECTRIC
@@ -208,6 +217,7 @@ class WhittedMitsuba:
         plan, mats = self.plan, self.scene.materials
         n = len(p)
         L = np.zeros((n, 3))
+        vis = np.zeros(n, np.uint64)            # shadow-ray outcomes, hashed (path signature)
         active = mi.Bool(active_np.tolist())
         phong = mats.phong[np.clip(mat, 0, None)]
         expo = mats.phong_exponent[np.clip(mat, 0, None)]
@@ -215,7 +225,9 @@ class WhittedMitsuba:
 
         def add(l, wi, E, wi_ok, target, to_infinity):
             """wi (N,3) unit, E (N,3) irradiance at normal incidence, wi_ok (N,) bool."""
+            nonlocal vis
             ok = wi_ok & active_np & (_dot(ngf, wi) > 0) & (_dot(nsf, wi) > 0)
+            vis = vis * _MIX2 + ok.astype(np.uint64)
             if not np.any(ok):
                 return
             ok_m = mi.Bool(ok.tolist())
@@ -227,6 +239,7 @@ class WhittedMitsuba:
                 occ = np.array(self.mscene.ray_test(sray, ok_m), bool)
                 counts["shadow"] += int(ok.sum())
                 ok &= ~occ
+                vis = vis + 2 * ok.astype(np.uint64)
                 ok_m = mi.Bool(ok.tolist())
             f = self._np3(bsdf.eval(ctx, si, si.to_local(self._v(wi)), ok_m))  # colour/pi * cos_s
             contrib = f * E
@@ -257,7 +270,7 @@ class WhittedMitsuba:
                 ok = np.array(lsi.is_valid(), bool) & np.any(Le > 0, axis=1)
                 E = Le * np.where(ok, cos_l * (area / S2) / np.where(ok, dist, 1.0) ** 2, 0.0)[:, None]
                 add(l, wi, E, ok, lsi.p, False)
-        return L
+        return L, vis
 
     # -- driver -----------------------------------------------------------------------------------
     def trace(self, o, d, maxt):
@@ -265,44 +278,71 @@ class WhittedMitsuba:
         n = len(o)
         counts = {"camera": n, "shadow": 0, "reflection": 0, "refraction": 0}
         out = np.zeros((n, 3))
-        queue = [(np.arange(n), o, d, maxt, np.ones((n, 3)))]
+        # Path signature: per pixel, a hash of every (branch, object hit, shadow outcomes) of
+        # its Whitted tree; each queue entry is one branch (a reflection/refraction sequence).
+        # A branch of throughput w changes the pixel by about w * Lb if it flips, Lb the radiance
+        # it sees, estimated by the largest radiance any camera ray sees (what a ray leaving the
+        # branch point sees is what a camera ray there would). Only branches with w * Lb >=
+        # signature_rel * (max_c L_pixel + floor), the radiance check's error denominator, enter
+        # the signature: a flip elsewhere stays below the tolerance. (Too small a signature can
+        # only make the radiance check stricter, i.e. report a failure, never hide an error.)
+        records = []
+        sig = np.zeros(n, np.uint64)
+        queue = [(np.arange(n), o, d, maxt, np.ones((n, 3)), np.uint64(1))]
         first = None
-        for depth in range(self.plan.max_depth + 1):
-            nxt = []
-            for pix, qo, qd, qt, w in queue:
-                L, children, f = self._shade(qo, qd, qt, w, counts)
-                if first is None:
-                    first = f
-                np.add.at(out, pix, w * L)
-                if depth + 1 > self.plan.max_depth:
-                    continue
-                for name, sel, co, cd, cw in children:
-                    counts[name] += int(sel.sum())
-                    nxt.append((pix[sel], co[sel], cd[sel], np.full(int(sel.sum()), np.inf),
-                                w[sel] * cw[sel]))
-            queue = nxt
-            if not queue:
-                break
+        with np.errstate(over="ignore"):
+            for depth in range(self.plan.max_depth + 1):
+                nxt = []
+                for pix, qo, qd, qt, w, salt in queue:
+                    L, children, f = self._shade(qo, qd, qt, w, counts)
+                    if first is None:
+                        first = f
+                    records.append((pix, w.max(axis=1),
+                                    f["code"] * (salt * _MIX2 + np.uint64(1))))
+                    np.add.at(out, pix, w * L)
+                    if depth + 1 > self.plan.max_depth:
+                        continue
+                    for k, (name, sel, co, cd, cw) in enumerate(children):
+                        counts[name] += int(sel.sum())
+                        nxt.append((pix[sel], co[sel], cd[sel], np.full(int(sel.sum()), np.inf),
+                                    w[sel] * cw[sel], salt * np.uint64(3) + np.uint64(
+                                        1 if name == "reflection" else 2)))
+                queue = nxt
+                if not queue:
+                    break
+            l_branch = float(out.max(initial=0.0))
+            lum = out @ np.array([0.2126, 0.7152, 0.0722])
+            denom = out.max(axis=1) + 1e-2 * max(float(lum.mean()), 1e-6)
+            for pix, wmax, code in records:
+                strong = wmax * l_branch >= self.signature_rel * denom[pix]
+                sig[pix[strong]] += code[strong]
+        first["signature"] = sig
         return out, first, counts
 
-    def render(self, spp_axis: int = 1) -> MitsubaRender:
+    def render(self, spp_axis: int = 1, offsets=None) -> MitsubaRender:
+        """``offsets`` (ox, oy), each (H*W, n) in [0,1): the sub-pixel sample positions of
+        every pixel (row-major), box-averaged; default: a spp_axis x spp_axis grid of cell
+        centres (spp_axis 1: the pixel centre). Data passes always come from pixel centres."""
         t0 = time.perf_counter()
         W, H = self.camera.width, self.camera.height
         jj, ii = np.mgrid[0:H, 0:W]
         o, d, maxt = self.camera_rays(ii.ravel() + 0.5, jj.ravel() + 0.5)
         rgb, first, counts = self.trace(o, d, maxt)
-        if spp_axis > 1:
-            k = spp_axis
+        if offsets is None and spp_axis > 1:
+            c = (np.arange(spp_axis) + 0.5) / spp_axis
+            gx, gy = np.meshgrid(c, c)
+            offsets = (np.broadcast_to(gx.ravel(), (H * W, gx.size)),
+                       np.broadcast_to(gy.ravel(), (H * W, gy.size)))
+        if offsets is not None:
+            ox, oy = offsets
             acc = np.zeros((H * W, 3))
-            offs = (np.arange(k) + 0.5) / k
-            for oy in offs:
-                for ox in offs:
-                    so, sd, st = self.camera_rays(ii.ravel() + ox, jj.ravel() + oy)
-                    c, _, cc = self.trace(so, sd, st)
-                    acc += c
-                    for key in counts:
-                        counts[key] += cc[key]
-            rgb = acc / (k * k)
+            for s in range(ox.shape[1]):
+                so, sd, st = self.camera_rays(ii.ravel() + ox[:, s], jj.ravel() + oy[:, s])
+                c, _, cc = self.trace(so, sd, st)
+                acc += c
+                for key in counts:
+                    counts[key] += cc[key]
+            rgb = acc / ox.shape[1]
         hit = first["hit"]
         depth = np.where(hit, self.camera.depth(first["position"]), BACKGROUND_DEPTH)
         return MitsubaRender(rgb.reshape(H, W, 3).astype(np.float32),
@@ -310,7 +350,8 @@ class WhittedMitsuba:
                              first["normal"].reshape(H, W, 3).astype(np.float32),
                              first["object_id"].reshape(H, W).astype(np.int32),
                              first["material"].reshape(H, W).astype(np.int32),
-                             counts, time.perf_counter() - t0, self.variant)
+                             counts, time.perf_counter() - t0, self.variant,
+                             first["signature"].reshape(H, W))
 
     def aov(self) -> dict:
         """Mitsuba's stock aov integrator at pixel centres: depth (Blender Z), normal, object id."""
