@@ -107,7 +107,8 @@ def frame_task(job, frame, final, width=None, height=None):
     """Renders ``frame`` to ``final`` unless it is already complete. See the module docstring."""
     t0 = time.perf_counter()
     where = _worker_name()
-    print(f"farm: frame {frame} attempt on {where}", flush=True)   # the worker's log
+    print(f"farm: frame {frame} of {os.path.basename(job['blend'])} attempt on {where}",
+          flush=True)                        # in the worker's log: one line per attempt
     if is_complete(final, width, height):
         return {"frame": frame, "status": "skipped", "path": final, "worker": where}
     folder = os.path.dirname(final)

@@ -1,9 +1,8 @@
 """One scene of the validation harness in a fresh process (bpy, Mitsuba and Cycles state stay in it).
 
 ``python -m farm.validate_scene scene.blend --out DIR --result RUN.pickle [--res-scale F]
-[--aa K] [--backend cpp|reference]`` does what ``python -m validation`` does for one .blend
-(export with the add-on, Cycles at pixel centres into DIR/<name>_cycles.exr, ``run_scene``) and
-pickles the ``validation.pipeline.SceneRun`` to RUN.pickle for the caller to put in one report.
+[--aa K] [--backend cpp|reference]`` runs exactly what ``python -m validation`` runs for one
+.blend (export with the add-on, Cycles into DIR/<name>_cycles.exr, ``run_scene``) and pickles the ``validation.pipeline.SceneRun`` to RUN.pickle for the caller to put in one report.
 Exit 0 when the scene ran (passed or not), 3 when it could not run (bad input; the error is in a
 ``FARM_RESULT:`` line), anything else is a crash.
 """
@@ -17,21 +16,40 @@ import traceback
 from .render_frame import SCENE_FAILURE
 
 
-def run_blend(blend, out, res_scale=1.0, aa=2, backend="cpp", say=print):
-    """The per-.blend body of ``validation.__main__.main`` -> SceneRun."""
-    import bpy
-    from validation import cycles_reference as cr
-    from validation.pipeline import run_scene
-    name = os.path.splitext(os.path.basename(blend))[0]
-    say(f"{name}: loading and exporting with the add-on")
-    scene, camera, settings, notes = cr.load_and_export(blend, res_scale)
-    notes += cr.configure_pixel_centre(bpy.context.scene)
-    say(f"{name}: Cycles (pixel centres)")
-    cycles = cr.render_cycles(bpy.context.scene, os.path.join(out, f"{name}_cycles.exr"))
-    run = run_scene(name, scene, camera, settings.with_(backend=backend), aa_axis=aa,
-                    cycles=cycles, progress=lambda stage: say(f"{name}: {stage}"))
-    run.notes = list(notes) + list(scene.warnings) + run.notes
-    return run
+def run_blend(blend, out, res_scale=1.0, aa=2, backend="cpp"):
+    """One .blend through ``python -m validation``'s own per-scene code -> SceneRun.
+
+    Uses ``validation.run_blend`` when the harness offers it (the API asked for: the body of its
+    per-scene loop as a function); until then runs ``validation.__main__.main`` on this one scene
+    with ``write_report`` intercepted, so the farm can never drift from the harness.
+    """
+    import validation
+    if hasattr(validation, "run_blend"):
+        return validation.run_blend(blend, out, res_scale=res_scale, aa=aa, backend=backend)
+    import contextlib
+    import io
+    from validation import __main__ as vmain
+    from validation import report
+    captured = []
+    real = report.write_report
+
+    def capture(runs, out_dir, *a, **k):
+        captured.extend(runs)
+        return os.path.join(out_dir, "report.html"), os.path.join(out_dir, "report.json")
+
+    err = io.StringIO()
+    report.write_report = capture
+    try:
+        with contextlib.redirect_stderr(err):
+            code = vmain.main([blend, "--out", out, "--res-scale", str(res_scale),
+                               "--aa", str(aa), "--backend", backend])
+    finally:
+        report.write_report = real
+    sys.stderr.write(err.getvalue())
+    if len(captured) != 1:
+        lines = [ln for ln in err.getvalue().splitlines() if "ERROR" in ln] or [f"exit {code}"]
+        raise RuntimeError(lines[-1].split("ERROR", 1)[-1].strip())
+    return captured[0]
 
 
 def main(argv=None):
@@ -48,8 +66,7 @@ def main(argv=None):
     try:
         if not os.path.isfile(a.blend):
             raise FileNotFoundError(f"no such .blend: {a.blend}")
-        run = run_blend(os.path.abspath(a.blend), a.out, a.res_scale, a.aa, a.backend,
-                        say=lambda t: print(t, flush=True))
+        run = run_blend(os.path.abspath(a.blend), a.out, a.res_scale, a.aa, a.backend)
     except Exception as e:  # noqa: BLE001 - like validation's "could not run" (exit 3)
         traceback.print_exc()
         print("FARM_RESULT: " + json.dumps({"error": f"{type(e).__name__}: {e}", "kind": "scene"}),

@@ -5,7 +5,6 @@ per frame, not retried, and the run exits non-zero listing the failed frames.
 """
 import os
 import re
-import signal
 import time
 
 import pytest
@@ -27,6 +26,12 @@ def scenes(tmp_path_factory):
     d = tmp_path_factory.mktemp("farm_scenes")
     return {"anim": make_scene(d / "anim.blend", frames=4),
             "nocam": make_scene(d / "nocam.blend", frames=2, camera=False)}
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    with dask_cluster(str(tmp_path_factory.mktemp("farm_cluster")), n_workers=2) as cl:
+        yield cl
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +87,7 @@ def test_worker_killed_mid_frame_loses_nothing(tmp_path, scenes, reference):
         assert killed is not None, "no worker was busy after the first frame:\n" + stdout
         assert cli.returncode == 0, stdout
         survivor = next(n for n in cl.workers if n != killed)
-        attempts = (cl.log(killed) + cl.log(survivor)).count(f"farm: frame {frame} attempt")
+        attempts = (cl.log(killed) + cl.log(survivor)).count(f"farm: frame {frame} of anim.blend attempt")
         assert attempts == 2, (cl.log(killed), cl.log(survivor))     # killed, then retried
         line = next(ln for ln in stdout.splitlines() if f"] frame {frame}: " in ln)
         assert "rendered" in line and cl.workers[survivor]["address"] in line, stdout
@@ -94,17 +99,17 @@ def test_worker_killed_mid_frame_loses_nothing(tmp_path, scenes, reference):
     _assert_same_as_reference(out, reference)
 
 
-def test_resume_renders_only_missing_frames(tmp_path, scenes, reference):
+def test_resume_renders_only_missing_frames(tmp_path, scenes, reference, cluster):
     out = tmp_path / "frames"
     p = farm_cli("render", scenes["anim"], "--frames", "1-4", "--out", out / "f_",
-                 "--workers", "2")
+                 "--scheduler", cluster.address)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "4 rendered, 0 skipped" in p.stdout
     _assert_same_as_reference(out, reference)
     before = {n: os.stat(out / n).st_mtime_ns for n in _frames(out)}
     os.unlink(out / "f_0003.png")
     p = farm_cli("render", scenes["anim"], "--frames", "1-4", "--out", out / "f_",
-                 "--workers", "2")
+                 "--scheduler", cluster.address)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "1 rendered, 3 skipped" in p.stdout, p.stdout
     assert re.search(r"frame 3: rendered", p.stdout) and len(re.findall("rendered in", p.stdout)) == 1
@@ -113,17 +118,16 @@ def test_resume_renders_only_missing_frames(tmp_path, scenes, reference):
     _assert_same_as_reference(out, reference)
 
 
-def test_scene_failure_reported_once_not_retried(tmp_path, scenes):
+def test_scene_failure_reported_once_not_retried(tmp_path, scenes, cluster):
     out = tmp_path / "frames"
-    with dask_cluster(str(tmp_path), n_workers=2) as cl:
-        t0 = time.time()
-        p = farm_cli("render", scenes["nocam"], "--out", out / "f_", "--scheduler", cl.address,
-                     "--retries", "5")
-        assert time.time() - t0 < 60
-        logs = "".join(cl.log(n) for n in cl.workers)
+    t0 = time.time()
+    p = farm_cli("render", scenes["nocam"], "--out", out / "f_", "--scheduler", cluster.address,
+                 "--retries", "5")
+    assert time.time() - t0 < 60
+    logs = "".join(cluster.log(n) for n in cluster.workers)
     assert p.returncode == 1, p.stdout + p.stderr
     for f in (1, 2):
-        assert logs.count(f"farm: frame {f} attempt") == 1, logs      # no retry of bad input
+        assert logs.count(f"farm: frame {f} of nocam.blend attempt") == 1, logs      # no retry of bad input
         msg = f"frame {f}: FAILED (scene): scene 'Scene' has no active camera at frame {f}"
         assert p.stdout.count(msg) == 1, p.stdout
     assert "FAILED frames: 1, 2" in p.stdout
