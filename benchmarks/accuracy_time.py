@@ -27,7 +27,7 @@ from raycast_core import _core, demo_scenes  # noqa: E402
 from raycast_core.backends import make_tracer  # noqa: E402
 from raycast_core.settings import OFFSETS  # noqa: E402
 
-BASE = RenderSettings(threads=0)
+BASE = RenderSettings(threads=1)  # one thread: less exposed to other jobs on the machine
 
 
 def sweep_points(tiny: bool):
@@ -163,7 +163,7 @@ def main(argv=None) -> int:
     front = pareto([(t, e) for _, t, e, _ in plot])
     md = ["# Accuracy vs time", "", f"machine: {machine()}", "",
           f"Resolution {W}x{H}; reference: float64, {ref_spp} spp (stratified, box filter), all other settings "
-          f"default. Times: median of {reps} renders (all cores). Pareto front on the Whitted scene: "
+          f"default. Times: median of {reps} renders (1 thread). Pareto front on the Whitted scene: "
           + ", ".join(plot[i][0] for i in front), "", markdown_table(header, rows), ""]
     path = write_out("accuracy_time.md", "\n".join(md))
     try:

@@ -99,8 +99,8 @@ struct Builder {
 
     // Bin of centroid coordinate c among nb; scale finite, so (c - lo) * scale is finite.
     static int bin_of(float c, float lo, float scale, int nb) {
-        const float x = (c - lo) * scale;
-        return x < 1.0f ? 0 : x >= float(nb - 1) ? nb - 1 : int(x);
+        const float x = (c - lo) * scale;  // branch-free clamp to [0, nb - 1] (maxss, minss)
+        return int(std::min(std::max(x, 0.0f), float(nb - 1)));
     }
 
     // Builds node ni of `out` over slots [begin, end) with bounds box / cbox; returns its vis.
@@ -112,7 +112,7 @@ struct Builder {
 
         // Best SAH split over all axes and bin boundaries (one pass bins the three axes); small
         // nodes use fewer bins (count of them), which keeps the per-node cost in proportion.
-        const int nb = int(std::min<uint32_t>(uint32_t(kSahBins), count));
+        const int nb = count <= 64 ? int(std::min<uint32_t>(8, count)) : kSahBins;
         int best_axis = -1, best_bin = 0;
         double best_cost = std::numeric_limits<double>::infinity();
         float split_lo = 0, split_scale = 0;
