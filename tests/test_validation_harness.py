@@ -61,13 +61,17 @@ def test_light_ten_percent_too_bright_fails(whitted):
     assert not run.comparisons["ours vs Mitsuba (anti-aliased)"].passed
 
 
-def test_wrong_ior_fails(whitted):
-    scene, cam = whitted
+def test_wrong_ior_fails():
+    """At 48x36 every glass pixel neighbours a discontinuity of some significant branch (rim,
+    TIR, the shadow seen through it) and is masked; at 96x72 some are checked and must fail."""
+    scene, cam = whitted_scene(96, 72)
     mats = dataclasses.replace(scene.materials,
                                ior=np.where(scene.materials.kind == 2, 1.4, scene.materials.ior))
     run = run_scene("ior", scene, cam, aa_axis=1, ours_scene=dataclasses.replace(scene, materials=mats))
     assert not run.passed
     assert any("radiance" in n for n in _failed_checks(run))
+    comp = run.comparisons[EXACT]
+    assert comp.metrics["checked_share"] > 0.5 and comp.metrics["rgb_err_max"] > 1e-2
 
 
 def test_compare_metrics_basic():
@@ -75,6 +79,7 @@ def test_compare_metrics_basic():
     a = rng.uniform(0.1, 1.0, (12, 16, 3)).astype(np.float32)
     same = C.compare(C.Passes(a), C.Passes(a.copy()), C.EXACT)
     assert same.passed and same.metrics["rgb_err_max"] == 0.0
+    assert same.thresholds.psnr_db == pytest.approx(-10 * np.log10(1.01 ** 2 * 1e-6))
     off = C.compare(C.Passes(a * 1.01), C.Passes(a), C.EXACT)
     assert not off.passed and off.metrics["rgb_err_max"] == pytest.approx(0.01, rel=0.05)
     n = np.zeros((4, 4, 3)); n[..., 2] = 1

@@ -175,7 +175,7 @@ def _masked_psnr(a, b, keep) -> float:
 
 
 def compare(ours: Passes, ref: Passes, th: Thresholds = EXACT, exclude=None, masks=(),
-            edges=None, depth_abs=0.0) -> Comparison:
+            edges=None, depth_abs=0.0, normal_slack=0.0, rgb_slack=0.0) -> Comparison:
     """See the module docstring.
 
     ``exclude`` (H,W) bool: pixels left out of every check (e.g. analytic spheres that the
@@ -183,7 +183,10 @@ def compare(ours: Passes, ref: Passes, th: Thresholds = EXACT, exclude=None, mas
     bool) entries left out of the radiance checks only (convention differences, conventions.py),
     each reported as ``masked: <name>``. ``edges`` (H,W) bool: discontinuity pixels (default:
     computed from both renders' coverage and ids when ``th.edge_exclusion``). ``depth_abs``
-    (scalar or (H,W)): absolute depth tolerance added to ``th.depth_rel * |depth|``.
+    (scalar or (H,W)): absolute depth tolerance added to ``th.depth_rel * |depth|``;
+    ``normal_slack`` (deg) and ``rgb_slack`` (relative), scalar or (H,W), are added to
+    ``th.normal_deg`` and ``th.rgb_rel`` per pixel (pipeline.precision_slack: our own float
+    rounding bounds, which only matter far from the origin).
     """
     from .conventions import discontinuities
     out = Comparison(th)
@@ -232,7 +235,9 @@ def compare(ours: Passes, ref: Passes, th: Thresholds = EXACT, exclude=None, mas
         out.metrics.update(normal_deg_max=float(ang.max()),
                            normal_deg_p99=float(np.percentile(ang[both], 99)))
         out.heatmaps["normal angle (deg)"] = ang
-        out.add(f"normal angle > {th.normal_deg:g} deg (share)", (ang > th.normal_deg).mean(),
+        extra = " + bound" if np.any(normal_slack) else ""
+        out.add(f"normal angle > {th.normal_deg:g} deg{extra} (share)",
+                (ang > th.normal_deg + normal_slack).mean(),
                 th.normal_share, why="face-forwarded shading normal")
     if ours.rgb is not None and ref.rgb is not None:
         rkeep = keep.copy()
@@ -261,7 +266,10 @@ def compare(ours: Passes, ref: Passes, th: Thresholds = EXACT, exclude=None, mas
                            if a3.size else 0.0,
                            mean_ratio=float(luminance(a3).mean() / mean_ref) if a3.size else 1.0)
         if th.rgb_rel is not None:
-            out.add(f"radiance error > {th.rgb_rel:g} (share of pixels)", (e > th.rgb_rel).mean(),
+            extra = " + bound" if np.any(rgb_slack) else ""
+            out.metrics["rgb_slack_max"] = float(np.max(np.where(rkeep, rgb_slack, 0.0)))
+            out.add(f"radiance error > {th.rgb_rel:g}{extra} (share of pixels)",
+                    (e > th.rgb_rel + rgb_slack).mean(),
                     th.rgb_share, why=f"per-pixel relative error e on the {rkeep.mean():.1%} of "
                                       "pixels not masked")
         if th.psnr_db is not None:

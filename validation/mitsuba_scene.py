@@ -42,25 +42,37 @@ LLVM_PATH = "/usr/lib/x86_64-linux-gnu/libLLVM-19.so"
 ROT_Y_180 = np.diag([-1.0, 1.0, -1.0, 1.0])
 
 
-def import_mitsuba(variant: str | None = None):
-    """Imports mitsuba with an RGB variant: llvm_ad_rgb if LLVM loads, else scalar_rgb.
+FALLBACK_REASON = None      # why llvm_ad_rgb could not be used (for the report), or None
+NO_LLVM_ENV = "VALIDATION_MITSUBA_NO_LLVM"    # set to 1: behave as if libLLVM failed to load
 
-    Returns (mi, variant name). ``variant`` forces one. The choice is made once per process.
+
+def import_mitsuba(variant: str | None = None):
+    """Imports mitsuba with an RGB variant: llvm_ad_rgb if LLVM loads, else scalar_rgb (the
+    reason is kept in ``FALLBACK_REASON``).
+
+    Returns (mi, variant name). ``variant`` forces one. The choice is made once per process
+    (unless a variant is forced).
     """
+    global FALLBACK_REASON
     if os.path.exists(LLVM_PATH):
         os.environ.setdefault("DRJIT_LIBLLVM_PATH", LLVM_PATH)
     import mitsuba as mi
     current = mi.variant()
-    if variant is None and current is not None:
+    if variant is None and current is not None and not (
+            os.environ.get(NO_LLVM_ENV) and current.startswith("llvm")):
         return mi, current
     for v in ([variant] if variant else ["llvm_ad_rgb", "scalar_rgb"]):
         try:
+            if v.startswith("llvm") and os.environ.get(NO_LLVM_ENV):
+                raise RuntimeError(f"{NO_LLVM_ENV} is set")
             mi.set_variant(v)
             if v.startswith("llvm"):
                 import drjit as dr
                 dr.eval(mi.Float(1.0) + 1.0)      # fails here when libLLVM cannot be loaded
             return mi, v
-        except Exception:                        # noqa: BLE001 - try the next variant
+        except Exception as e:                   # noqa: BLE001 - try the next variant
+            if v.startswith("llvm"):
+                FALLBACK_REASON = f"{type(e).__name__}: {e}"
             continue
     raise RuntimeError("no usable Mitsuba RGB variant (llvm_ad_rgb, scalar_rgb)")
 
@@ -170,10 +182,12 @@ def _mesh(mi, name: str, positions: np.ndarray, normals: np.ndarray | None, bsdf
         props["emitter"] = mi.load_dict(emitter)
     mesh = mi.Mesh(name, 3 * T, T, props=props, has_vertex_normals=normals is not None)
     params = mi.traverse(mesh)
-    params["vertex_positions"] = mi.Float(np.ascontiguousarray(positions, np.float32).ravel())
-    params["faces"] = mi.UInt32(np.arange(3 * T, dtype=np.uint32))
+    # The buffers' own types: mi.Float/UInt32 (llvm) or dynamic scalar arrays (scalar_rgb).
+    tf, tu = type(params["vertex_positions"]), type(params["faces"])
+    params["vertex_positions"] = tf(np.ascontiguousarray(positions, np.float32).ravel())
+    params["faces"] = tu(np.arange(3 * T, dtype=np.uint32))
     if normals is not None:
-        params["vertex_normals"] = mi.Float(np.ascontiguousarray(normals, np.float32).ravel())
+        params["vertex_normals"] = tf(np.ascontiguousarray(normals, np.float32).ravel())
     params.update()
     return mesh
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from raycast_core import RenderSettings, render
 from raycast_core.sampling import stratified_offsets
+from raycast_core.scene import LIGHT_POINT, LIGHT_SPOT, MAT_DIFFUSE
 from . import compare as C
 from . import conventions as CV
 from .whitted_mitsuba import WhittedMitsuba
@@ -44,6 +45,38 @@ def recentre(scene, camera):
     m = np.array(camera.world_from_camera, np.float64)
     m[:3, 3] -= shift
     return moved, dataclasses.replace(camera, world_from_camera=m), shift
+
+
+def precision_slack(fh: dict, scene, precision: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel slack from OUR OWN documented rounding (core-api.md), negligible near the origin
+    (~1e-6) but not at 1e5 in float32 (far_origin.blend): (normal_deg, rgb_rel), both (H,W).
+
+    delta = gamma(16) |p|_1 bounds the hit-point error (the triangle bound gamma(7) sum|b_i p_i|,
+    the sphere bound gamma(6) (|c| + |p - c|) per component; x2 margin). A sphere normal (p - c)/r
+    then turns by <= delta / r. Direct light from a point or spot at distance d changes by
+    <= delta (2 + tan theta) / d relative (2 delta/d from 1/d^2, delta tan theta / d from cos
+    theta), theta clamped at 89 deg; specular first hits get no slack (kept strict)."""
+    eps = 2.0 ** -24 if precision == "float32" else 2.0 ** -53
+    gamma = 16 * eps / (1 - 16 * eps)
+    p, hit = fh["position"], fh["hit"]
+    delta = gamma * np.abs(p).sum(-1)
+    obj = fh["object_id"]
+    r = np.full(obj.shape, np.inf)
+    for k in range(scene.num_spheres):
+        r[obj == scene.sphere_object[k]] = scene.sphere_radius[k]
+    ndeg = np.where(hit, np.degrees(delta / r), 0.0)
+    lt = scene.lights
+    rel = np.zeros(obj.shape)
+    for l in range(len(lt)):
+        if lt.kind[l] not in (LIGHT_POINT, LIGHT_SPOT):
+            continue
+        v = lt.position[l] - p
+        d = np.maximum(np.linalg.norm(v, axis=-1), 1e-30)
+        cos = np.clip(np.abs(np.einsum("...i,...i->...", fh["normal"], v)) / d,
+                      np.cos(np.radians(89.0)), 1.0)
+        rel = np.maximum(rel, delta * (2.0 + np.sqrt(1 - cos ** 2) / cos) / d)
+    kind = scene.materials.kind[np.clip(fh["material"], 0, None)]
+    return ndeg, np.where(hit & (kind == MAT_DIFFUSE), rel, 0.0)
 
 
 def depth_abs_bound(fh: dict, camera, precision: str) -> np.ndarray:
@@ -99,6 +132,7 @@ def run_scene(name, scene, camera, settings: RenderSettings | None = None, aa_ax
 
     fh = CV.first_hits(ours_scene or scene, ours_camera or camera, settings)
     depth_abs = depth_abs_bound(fh, ours_camera or camera, settings.precision)
+    normal_slack, rgb_slack = precision_slack(fh, ours_scene or scene, settings.precision)
     conv = CV.masks_for("mitsuba", ours_scene or scene, fh)
     for name, why, m in conv:
         run.notes.append(f"Mitsuba convention difference '{name}': {m.mean():.2%} of pixels "
@@ -124,18 +158,26 @@ def run_scene(name, scene, camera, settings: RenderSettings | None = None, aa_ax
              | CV.discontinuities(mit.object_id >= 0, mit.object_id, mit.material_index))
     run.comparisons["ours vs Mitsuba Whitted (exact)"] = C.compare(
         _ours_passes(ours), C.Passes(mit.combined, mit.depth, mit.normal, mit.object_id), C.EXACT,
-        masks=masks, edges=edges, depth_abs=depth_abs)
+        masks=masks, edges=edges, depth_abs=depth_abs, normal_slack=normal_slack,
+        rgb_slack=rgb_slack)
 
     say("Mitsuba aov")
     t0 = time.perf_counter()
-    aov = engine.aov()
+    try:
+        aov = engine.aov()
+    except NotImplementedError as e:
+        run.notes.append(f"Mitsuba aov check skipped: {e}")
+        aov = None
     run.times["mitsuba aov"] = time.perf_counter() - t0
-    jj, ii = np.mgrid[0:H, 0:W]
-    _, d, _ = engine.camera_rays(ii.ravel() + 0.5, jj.ravel() + 0.5)
-    n_ff = np.where(aov["hit"][..., None], _face_forward(aov["normal"], d.reshape(H, W, 3)), 0)
-    run.comparisons["ours vs Mitsuba aov (geometry)"] = C.compare(
-        C.Passes(None, ours.depth, ours.normal, ours.object_id),
-        C.Passes(None, aov["depth"], n_ff, aov["object_id"]), C.EXACT, depth_abs=depth_abs)
+    if aov is not None:
+        jj, ii = np.mgrid[0:H, 0:W]
+        _, d, _ = engine.camera_rays(ii.ravel() + 0.5, jj.ravel() + 0.5)
+        n_ff = np.where(aov["hit"][..., None], _face_forward(aov["normal"], d.reshape(H, W, 3)),
+                        0)
+        run.comparisons["ours vs Mitsuba aov (geometry)"] = C.compare(
+            C.Passes(None, ours.depth, ours.normal, ours.object_id),
+            C.Passes(None, aov["depth"], n_ff, aov["object_id"]), C.EXACT, depth_abs=depth_abs,
+            normal_slack=normal_slack)
 
     if aa_axis > 1:
         say(f"ours anti-aliased ({aa_axis * aa_axis} spp)")
@@ -155,7 +197,8 @@ def run_scene(name, scene, camera, settings: RenderSettings | None = None, aa_ax
         edges = CV.dilate(edges)
         run.comparisons["ours vs Mitsuba (anti-aliased)"] = C.compare(
             C.Passes(ours_aa.combined[..., :3]), C.Passes(mit_aa.combined), C.ANTIALIASED,
-            masks=[(n, w, CV.dilate(m)) for n, w, m in masks], edges=edges)
+            masks=[(n, w, CV.dilate(m)) for n, w, m in masks], edges=edges,
+            rgb_slack=rgb_slack)
 
     if cycles is not None:
         say("Cycles comparison")
@@ -182,5 +225,7 @@ def run_scene(name, scene, camera, settings: RenderSettings | None = None, aa_ax
                      ours.object_id >= 0),
             C.Passes(cycles.rgb if direct else None, cycles.depth, cycles.normal, cyc_ids,
                      cycles.hit), th, exclude=sph, edges=cyc_edges,
-            masks=[("secondary-path discontinuities", SIG_WHY, sig_edges)])
+            masks=[("secondary-path discontinuities", SIG_WHY, sig_edges)],
+            # Cycles also works in float32 world coordinates: its rounding bound equals ours.
+            depth_abs=2 * depth_abs, rgb_slack=2 * rgb_slack)
     return run

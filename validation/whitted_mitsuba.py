@@ -33,6 +33,7 @@ import numpy as np
 
 from raycast_core.scene import (LIGHT_AREA_DISK, LIGHT_AREA_RECT, LIGHT_SUN, MAT_CONDUCTOR,
                                 MAT_DIELECTRIC, MAT_DIFFUSE, Scene)
+from . import mitsuba_scene
 from .mitsuba_scene import convert, import_mitsuba
 
 BACKGROUND_DEPTH = 1e10
@@ -79,25 +80,29 @@ class WhittedMitsuba:
 
     def __init__(self, scene: Scene, camera, plan, variant: str | None = None):
         self.mi, self.variant = import_mitsuba(variant)
-        if not self.variant.startswith("llvm"):
-            raise RuntimeError("the wavefront Whitted integrator needs llvm_ad_rgb "
-                               f"(got {self.variant}); see the report notes")
+        self.scalar = not self.variant.startswith("llvm")
         mi = self.mi
         import drjit as dr
         self.dr = dr
         self.scene, self.camera, self.plan = scene, camera, plan
         self.ms = convert(scene, camera)
         self.notes = list(self.ms.unrepresentable)
+        if self.scalar:
+            why = mitsuba_scene.FALLBACK_REASON or "requested"
+            self.notes.append(f"Mitsuba {self.variant} fallback (llvm_ad_rgb unavailable: {why}): "
+                              "the Whitted cross-check traces one ray at a time "
+                              "(whitted_scalar.py), same rules; the stock aov check is skipped")
         self.mscene = mi.load_dict(self.ms.geometry)
         self.sensor = self.mscene.sensors()[0]
-        # Shape registry id -> (object, material).
-        ids = {s.id(): int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s))[0])
-               for s in self.mscene.shapes()}
-        size = max(ids.values()) + 1
-        self.shape_obj = np.full(size, -1, np.int32)
-        self.shape_mat = np.full(size, -1, np.int32)
-        for name, (obj, m) in self.ms.shape_info.items():
-            self.shape_obj[ids[name]], self.shape_mat[ids[name]] = obj, m
+        if not self.scalar:
+            # Shape registry id -> (object, material).
+            ids = {s.id(): int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s))[0])
+                   for s in self.mscene.shapes()}
+            size = max(ids.values()) + 1
+            self.shape_obj = np.full(size, -1, np.int32)
+            self.shape_mat = np.full(size, -1, np.int32)
+            for name, (obj, m) in self.ms.shape_info.items():
+                self.shape_obj[ids[name]], self.shape_mat[ids[name]] = obj, m
         emitters = {e.id(): e for e in self.mscene.emitters()}
         self.point_lights = [(l, emitters[lid]) for l, lid in enumerate(self.ms.light_ids)
                              if lid in emitters]
@@ -124,6 +129,14 @@ class WhittedMitsuba:
         """Mitsuba sensor rays for image positions px, py (pixels, y from the top)."""
         mi = self.mi
         W, H = self.camera.width, self.camera.height
+        if self.scalar:
+            rays = [self.sensor.sample_ray(0.0, 0.0, mi.Point2f(float(x) / W, float(y) / H),
+                                           mi.Point2f(0.5, 0.5))[0]
+                    for x, y in zip(np.atleast_1d(px), np.atleast_1d(py))]
+            o = np.array([np.array(r.o, np.float64) for r in rays])
+            d = np.array([np.array(r.d, np.float64) for r in rays])
+            return o, d / np.linalg.norm(d, axis=1, keepdims=True), np.array(
+                [float(r.maxt) for r in rays])
         pos = mi.Point2f(np.asarray(px, np.float32) / W, np.asarray(py, np.float32) / H)
         ray, _ = self.sensor.sample_ray(0.0, 0.0, pos, mi.Point2f(0.5, 0.5))
         n = len(np.atleast_1d(px))
@@ -275,6 +288,9 @@ class WhittedMitsuba:
     # -- driver -----------------------------------------------------------------------------------
     def trace(self, o, d, maxt):
         """Whitted radiance (N,3) of camera rays, plus first-hit data and ray counts."""
+        if self.scalar:
+            from .whitted_scalar import ScalarWhitted
+            return ScalarWhitted(self).trace(o, d, maxt)
         n = len(o)
         counts = {"camera": n, "shadow": 0, "reflection": 0, "refraction": 0}
         out = np.zeros((n, 3))
@@ -355,6 +371,8 @@ class WhittedMitsuba:
 
     def aov(self) -> dict:
         """Mitsuba's stock aov integrator at pixel centres: depth (Blender Z), normal, object id."""
+        if self.scalar:
+            raise NotImplementedError("aov check needs the llvm variant (shape registry ids)")
         mi = self.mi
         geo = dict(self.ms.geometry)
         sensor = dict(geo["sensor"])
