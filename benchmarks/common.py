@@ -14,7 +14,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from primary_rays import uv_sphere_mesh, camera_rays  # noqa: E402,F401
 
-OUT_DIR = os.path.join(ROOT, "out", "benchmarks")
+OUT_DIR = os.environ.get("RAYCAST_BENCH_OUT") or os.path.join(ROOT, "out", "benchmarks")  # tests: a temp dir
 
 
 def best_time(fn, repeats: int) -> float:

@@ -3,8 +3,8 @@
     DRJIT_LIBLLVM_PATH=/usr/lib/x86_64-linux-gnu/libLLVM-19.so .venv/bin/python benchmarks/run_all.py [--tiny]
 
 Scripts run one after another in subprocesses (so their timings do not overlap); the default sizes
-keep the whole suite at a few minutes on 2 cores (vs_embree up to 1M triangles at 256^2 rays, the
-accuracy sweep at 160x120). Pass --full for the brief's sizes (512^2 rays, best of 5).
+keep the whole suite at a few minutes on 2 cores (vs_embree 1k..1M triangles at 512^2 rays, best of 5;
+the accuracy sweep at 160x120 against a 256-spp reference). Pass --full for the brief's sizes (512^2 rays, best of 5).
 """
 from __future__ import annotations
 
@@ -18,9 +18,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 SUITE = {
     "primary_rays": {"quick": ["--sizes", "1000", "100000", "--res", "256"], "full": []},
-    "vs_embree": {"quick": ["--res", "256", "--repeats", "3"], "full": ["--repeats", "5"]},
+    "vs_embree": {"quick": ["--repeats", "5"], "full": ["--repeats", "5"]},
     "scaling": {"quick": ["--repeats", "2"], "full": ["--repeats", "5"]},
-    "accuracy_time": {"quick": ["--ref-spp", "256"], "full": []},
+    "accuracy_time": {"quick": ["--ref-spp", "256", "--repeats", "5"], "full": ["--repeats", "5"]},
     "vs_renderers": {"quick": ["--ref-spp", "256"], "full": []},
 }
 
