@@ -4,7 +4,8 @@
 Input: the engine (``is_preview`` True) and the preview depsgraph. Output: the Combined pass of
 the preview result. Differences from a final render: no render border, no data passes, no report
 or ``scene["whitted_last_render"]`` marker (previews run in their own scene, often many per
-second); at most 4 samples (1 on the NumPy reference, which is slow), depth <= 6. The class
+second); 4 samples (1 on the NumPy reference, which is slow), depth <= 6, area lights 2 x 2
+shadow samples (their total power does not depend on the sample count). The class
 attribute ``last_preview`` (dict) and a ``WHITTED_RAYCASTER_PREVIEW:`` stdout line record each
 preview for tests.
 """
@@ -13,8 +14,11 @@ from __future__ import annotations
 import json
 import time
 
+import numpy as np
+
 PREVIEW_SAMPLES = 4
 PREVIEW_DEPTH = 6
+PREVIEW_AREA_SAMPLES = 2     # per axis: the preview scene's area lights, 4 shadow rays not 16
 
 
 def preview_settings(settings):
@@ -36,6 +40,8 @@ def render_preview(engine, depsgraph):
         ex = export_scene(depsgraph, scene, camera_override=engine.camera_override,
                           backend_override=backend)
         settings = preview_settings(ex.settings)
+        samples = ex.scene.lights.samples
+        samples[:] = np.minimum(samples, PREVIEW_AREA_SAMPLES)     # in place: same Scene
         cam = ex.camera
         result = engine.begin_result(0, 0, cam.width, cam.height)
         rr = raycast_core.render(ex.scene, cam, settings, should_cancel=engine.test_break)
