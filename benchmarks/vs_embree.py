@@ -5,8 +5,8 @@ primary, shadow to a point light, reflection, incoherent), 1 and 2 threads, best
 are checked to agree (a few grazing rays may differ between two watertight-ish tests; the count of
 differing rays is printed). Embree is driven through embreex's single-ray API (rtcIntersect1 /
 rtcOccluded1 in a Cython loop); embreex holds the GIL in run() (measured: two Python
-threads are slower than one), so the Embree column for N threads is N x its one-thread rate (ideal
-scaling, an upper bound for Embree; marked "ideal"). Embree builds with its own TBB pool (all
+threads are slower than one), so Embree on N threads = N worker processes, each with its own scene,
+tracing 1/N of the batch at the same moment (rate = rays / slowest worker, IPC excluded). Embree builds with its own TBB pool (all
 cores; embreex exposes no device config), ours with the tracer's thread count.
 
     .venv/bin/python benchmarks/vs_embree.py [--tiny] [--sizes 1000 100000] [--res 512]
@@ -57,6 +57,47 @@ class EmbreeRunner:
         return np.concatenate(out)
 
 
+_WORKER = {}
+
+
+def _worker_init(verts, faces):
+    _WORKER["emb"] = EmbreeRunner(verts, faces)
+
+
+def _worker_trace(job):
+    import time
+    o, d, t1, occl, reps, barrier_t = job
+    while time.time() < barrier_t:  # start both workers together
+        pass
+    best = np.inf
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        _WORKER["emb"].run(o, d, t1, occl, 1)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+class EmbreePool:
+    """Embree on N processes (embreex holds the GIL): each builds the scene once and traces 1/N of
+    the batch; the rate is N_rays / (slowest worker's best time), IPC excluded."""
+
+    def __init__(self, verts, faces, n):
+        import multiprocessing as mp
+        self.n = n
+        self.pool = mp.get_context("fork").Pool(n, _worker_init, (verts, faces))
+
+    def rate(self, o, d, t1, occl, reps):
+        import time
+        parts = np.array_split(np.arange(len(o)), self.n)
+        start = time.time() + 0.2
+        ts = self.pool.map(_worker_trace, [(o[i], d[i], t1[i], occl, reps, start) for i in parts])
+        return len(o) / max(ts) / 1e6
+
+    def close(self):
+        self.pool.close()
+        self.pool.join()
+
+
 def embree_build_time(verts, faces, repeats):
     return best_time(lambda: EmbreeRunner(verts, faces), repeats)
 
@@ -90,6 +131,7 @@ def main(argv=None) -> int:
             print(f"build T={T} threads={th}: ours {ours_b * 1e3:.1f} ms, embree {emb_b * 1e3:.1f} ms", flush=True)
         tracer = CppTracer(scene, RenderSettings(threads=1))
         emb = EmbreeRunner(v, f) if have_embree else None
+        pools = {th: EmbreePool(v, f, th) for th in args.threads if th > 1} if have_embree else {}
         for name, (o, d, t0, t1) in batches.items():
             occl = name == "shadow"
             n = len(o)
@@ -107,21 +149,23 @@ def main(argv=None) -> int:
                     e_hit = emb.run(o, d, t1, occl, 1) != -1
                     diff = int(np.sum(e_hit != ours_hit))
                     if th == 1:
-                        er = e1 = n / best_time(lambda: emb.run(o, d, t1, occl, 1), reps) / 1e6
-                    else:  # embreex holds the GIL in run(): the ideal th x one-thread rate
-                        er = th * e1
+                        er = n / best_time(lambda: emb.run(o, d, t1, occl, 1), reps) / 1e6
+                    else:  # embreex holds the GIL in run(): th processes
+                        er = pools[th].rate(o, d, t1, occl, reps)
                 else:
                     er, diff = float("nan"), -1
                 trace_rows.append((T, name, th, n, f"{ours:.2f}", f"{er:.2f}", f"{ours / er:.2f}",
                                    int(ours_hit.sum()), diff))
                 print(f"T={T} {name:>10} threads={th}: ours {ours:.2f} Mrays/s, embree {er:.2f}, "
                       f"ratio {ours / er:.2f}, hits {int(ours_hit.sum())}, differing {diff}", flush=True)
+        for p in pools.values():
+            p.close()
     md = ["# Our core vs Embree (embreex, robust)", "", f"machine: {machine()}", "",
           "## BVH build (ours: CppTracer construction incl. conversion; Embree: scene + mesh + commit)", "",
           markdown_table(["triangles", "threads (ours)", "ours ms", "embree ms", "embree/ours (>1: we are faster)"],
                          build_rows), "",
           "## Trace throughput (float32, best of %d)" % reps, "",
-          markdown_table(["triangles", "rays", "threads", "N", "ours Mrays/s", "embree Mrays/s (2 threads: ideal 2x)", "ours/embree",
+          markdown_table(["triangles", "rays", "threads", "N", "ours Mrays/s", "embree Mrays/s (N>1: N processes)", "ours/embree",
                           "hits (ours)", "hit/miss differing"], trace_rows), ""]
     path = write_out("vs_embree.md", "\n".join(md))
     print(f"wrote {path}")
