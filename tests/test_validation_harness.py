@@ -6,6 +6,7 @@ comparison (thresholds and their reasons: validation/compare.py); the report mus
 """
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -94,3 +95,14 @@ def test_cli_demo_full_resolution(tmp_path):
     assert main(["--demo", "--out", str(tmp_path)]) == 0
     data = json.loads((tmp_path / "report.json").read_text())
     assert [s["passed"] for s in data["scenes"]] == [True, True]
+
+
+@pytest.mark.slow
+def test_cli_blend_files_quarter_resolution(tmp_path):
+    """Every bundled .blend (Cycles through bpy) plus the demo scenes at --res-scale 0.25."""
+    import glob
+    from validation.__main__ import main
+    blends = sorted(glob.glob(str(Path(__file__).parent.parent / "blend_files" / "*.blend")))
+    assert main([*blends, "--demo", "--out", str(tmp_path), "--res-scale", "0.25"]) == 0
+    data = json.loads((tmp_path / "report.json").read_text())
+    assert len(data["scenes"]) == len(blends) + 2 and data["passed"] is True

@@ -26,7 +26,7 @@ wrong IOR; tests/test_validation_harness.py checks that it does). Nothing is tun
     half-pixel shift moves floor depths by ~1%;
   - normal angle > 0.05 deg on <= 0.1%: float32 normals agree to ~1e-5 rad (3e-4 deg);
   - radiance: first, MASKED pixels are left out, each mask with its share and reason in the
-    report: ``EDGE_WHY`` (first-hit coverage, object or material changes in the 8-neighbourhood
+    report: silhouettes (first-hit coverage, object or material changes in the 8-neighbourhood
     in EITHER render, plus id ties), the reference's secondary-path discontinuities
     (whitted_mitsuba.py: a change of any significant branch's objects or shadow outcomes in the
     8-neighbourhood) and convention differences (conventions.py). On every other pixel the
@@ -36,8 +36,9 @@ wrong IOR; tests/test_validation_harness.py checks that it does). Nothing is tun
     (1 + max|p|) 8.9e-5 along the normal, which moves secondary origins and hence 1/d^2 and
     cosines by ~2 (1 + |p|) 8.9e-5 / d ~ 2e-4 for |p| ~ d ~ 5 (the bundled scenes): 1e-3 keeps
     5x on that, while a light 10% too bright or a wrong IOR moves checked pixels by 1e-2..1e-1;
-  - PSNR over the checked pixels: ``PSNR_WHY``; a floor implied by the share check, listed
-    as a summary that a reader can compare with the usual image-quality scale.
+  - PSNR over the checked pixels >= -10 log10(s + (1.01 r)^2) for e <= r on all but a share s
+    (peak: the 99.9th percentile; 1.01 covers e's floor): implied by the share check (59.9 dB
+    for r = 1e-3, s = 0), listed as a summary on the usual image-quality scale.
 * anti-aliased mode (k x k samples): Mitsuba traces OUR stratified sample positions
   (raycast_core.sampling.stratified_offsets), box filter on both sides, so every pixel is the
   mean of k^2 exact-mode samples and the exact radiance rule applies, with every mask dilated by
@@ -302,9 +303,11 @@ KNOWN_DIFFERENCES = [
     "spawn_ray_to in the last ShadowEpsilon ~ 8.9e-4 (occluders within 0.09% of a light).",
     "Ray-origin offset: Mitsuba moves spawned origins by (1+max|p|)*8.9e-5 along the normal; our "
     "default error-bound offset is ~5e-7|p|: thin features and contact shadows can differ.",
-    "Spot falloff: Mitsuba's spot is linear in angle between beam_width and the cutoff; ours "
-    "(Blender's) is a smoothstep in cos: identical only for blend = 0.",
     "Emission: Mitsuba's area emitter is one-sided; the integrator evaluates it facing the viewer.",
+    "Analytic spheres: Cycles renders the Blender mesh, so their pixels are left out of the Cycles "
+    "checks (their shadows are not: a 32x16 UV sphere's silhouette is within 0.5% of r).",
+    "Area lights: Cycles samples a random point on them, so scenes with area lights get no "
+    "Cycles radiance check (Mitsuba evaluates our exact cell centres).",
     "Side of a surface: we decide front/back with the geometric normal, Mitsuba's BSDFs with the "
     "shading frame (only differs where interpolated normals face away from the viewer).",
 ]

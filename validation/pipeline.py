@@ -228,4 +228,9 @@ def run_scene(name, scene, camera, settings: RenderSettings | None = None, aa_ax
             masks=[("secondary-path discontinuities", SIG_WHY, sig_edges)],
             # Cycles also works in float32 world coordinates: its rounding bound equals ours.
             depth_abs=2 * depth_abs, rgb_slack=2 * rgb_slack)
+        if direct:
+            checked = run.comparisons["ours vs Cycles"].heatmaps["masked pixels"] == 0
+            for name, _, m in conv:
+                run.notes.append(f"'{name}': Cycles checks {(m & checked).sum()} of the {m.sum()} "
+                                 "pixels masked from the Mitsuba radiance checks")
     return run

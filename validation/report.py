@@ -18,6 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from .compare import KNOWN_DIFFERENCES, heatmap_rgb
+from .conventions import REGISTRY
+
+from . import compare as _compare
+THRESHOLDS_TEXT = _compare.__doc__[_compare.__doc__.index("Thresholds and why"):].strip()
 
 SCALE_TO = 320      # display width in CSS pixels (images are upscaled with nearest neighbour)
 
@@ -55,7 +59,7 @@ def _fmt(v: float) -> str:
 
 _VMAX = {"radiance error e": 0.01,  # the anti-aliased map saturates: edges differ by design
          "depth relative error": 1e-4, "normal angle (deg)": 0.05,
-         "coverage mismatch": 1.0}
+         "coverage mismatch": 1.0, "masked pixels": 1.0}
 
 CSS = """body{font-family:sans-serif;margin:1.5em;background:#fafafa;color:#222}
 figure{display:inline-block;margin:4px;text-align:center;font-size:12px}
@@ -86,6 +90,12 @@ def scene_html(run) -> str:
         parts.append("<table><tr>" + "".join(f"<th>{html.escape(k)}</th>" for k in comp.metrics)
                      + "</tr><tr>" + "".join(f"<td>{_fmt(v)}</td>" for v in comp.metrics.values())
                      + "</tr></table>")
+        if comp.masked:
+            parts.append("<p><b>Left out of the radiance checks</b> (each share is of all pixels, "
+                         f"not counted twice; {comp.metrics.get('checked_share', 0):.1%} checked):"
+                         "</p><ul>" + "".join(
+                             f"<li><b>{html.escape(n)}</b>: {sh:.2%}. {html.escape(w)}</li>"
+                             for n, w, sh in comp.masked) + "</ul>")
         heat = [_img(_png(heatmap_rgb(err, _VMAX.get(key))), f"{key} (0 .. {_VMAX.get(key, 'p99.5')})")
                 for key, err in comp.heatmaps.items() if key != "coverage mismatch" or err.any()]
         parts.append("<div>" + "".join(heat) + "</div>")
@@ -107,6 +117,8 @@ def run_json(run) -> dict:
             "plan": run.plan_text, "stats": run.stats_text, "notes": run.notes,
             "comparisons": {label: {"passed": c.passed, "thresholds": c.thresholds.name,
                                     "metrics": c.metrics,
+                                    "masked": [{"name": n, "why": w, "share": sh}
+                                               for n, w, sh in c.masked],
                                     "checks": [vars(ch) for ch in c.checks]}
                             for label, c in run.comparisons.items()}}
 
@@ -117,8 +129,13 @@ def write_report(runs, out_dir, title: str = "Whitted raycaster cross-check") ->
     summary = "".join(f'<tr class="{"pass" if r.passed else "fail"}"><td>{html.escape(r.name)}</td>'
                       f'<td>{"pass" if r.passed else "FAIL"}</td></tr>' for r in runs)
     body = (f"<h1>{html.escape(title)}</h1><table><tr><th>scene</th><th>result</th></tr>{summary}"
-            "</table><h3>Known convention differences</h3><ul>"
+            "</table><h3>Known convention differences</h3><p>Masked per pixel where they apply "
+            "(conventions.py), with the share in each scene:</p><ul>"
+            + "".join(f"<li><b>{html.escape(cd.name)}</b> (vs {', '.join(cd.references)}): "
+                      f"{html.escape(cd.why)}</li>" for cd in REGISTRY)
+            + "</ul><p>Listed, not masked (below the tolerances on the bundled scenes):</p><ul>"
             + "".join(f"<li>{html.escape(k)}</li>" for k in KNOWN_DIFFERENCES) + "</ul>"
+            + f"<h3>How verdicts are reached</h3><pre>{html.escape(THRESHOLDS_TEXT)}</pre>"
             + "".join(scene_html(r) for r in runs))
     page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
             f"<style>{CSS}</style></head><body>{body}</body></html>")
@@ -126,6 +143,9 @@ def write_report(runs, out_dir, title: str = "Whitted raycaster cross-check") ->
     html_path.write_text(page, encoding="utf-8")
     json_path.write_text(json.dumps({"title": title, "passed": all(r.passed for r in runs),
                                      "known_differences": KNOWN_DIFFERENCES,
+                                     "convention_masks": [{"name": cd.name, "why": cd.why,
+                                                           "references": cd.references}
+                                                          for cd in REGISTRY],
                                      "scenes": [run_json(r) for r in runs]}, indent=2,
                                     default=float), encoding="utf-8")
     return html_path, json_path
