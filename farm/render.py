@@ -61,13 +61,20 @@ def _line(r, k, n):
            f"{r['error'].strip().splitlines()[-1] if r['error'].strip() else '?'}"
 
 
+def _absolute_pattern(out):
+    """Like Blender's -o: '//' stays relative to the .blend; a trailing '/' (a folder) is kept."""
+    if not out or out.startswith("//"):
+        return out
+    return os.path.abspath(out) + (os.sep if out.endswith(("/", os.sep)) else "")
+
+
 def render_frames(client, blend, frames=None, out=None, runner="bpy", python=None,
                   blender=None, threads=None, retries=2, timeout_s=1800, echo=print) -> FarmRun:
     from distributed import as_completed
     t0 = time.perf_counter()
     job = {"blend": os.path.abspath(blend), "frames": frames, "runner": runner,
            "python": python, "blender": blender, "threads": threads, "timeout_s": timeout_s,
-           "out": os.path.abspath(out) if out and not out.startswith("//") else out}
+           "out": _absolute_pattern(out)}
     run = FarmRun()
     token = uuid.uuid4().hex[:8]
     try:

@@ -25,6 +25,15 @@ def test_parse_frames():
             parse_frames(bad)
 
 
+def test_output_pattern_like_blender_o(tmp_path, monkeypatch):
+    from farm.render import _absolute_pattern
+    monkeypatch.chdir(tmp_path)
+    assert _absolute_pattern("//frames/f_") == "//frames/f_"       # relative to the .blend
+    assert _absolute_pattern("out/f_##") == str(tmp_path / "out" / "f_##")
+    assert _absolute_pattern("out/") == str(tmp_path / "out") + "/"  # a folder stays a folder
+    assert _absolute_pattern(None) is None
+
+
 @pytest.fixture(scope="module")
 def anim(tmp_path_factory):
     pytest.importorskip("bpy")
