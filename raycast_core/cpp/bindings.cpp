@@ -94,6 +94,20 @@ void require_finite(const T *p, size_t n, const char *key) {
             fail(std::string("scene array '") + key + "' contains NaN or Inf (element " + std::to_string(i) + ")");
 }
 
+// Scene coordinates must stay far from overflow in the tracer precision: the intersection tests
+// multiply two coordinates and sum squares, so |x| <= sqrt(max) * 2^-14 (float32 ~1.1e15, float64
+// ~8e149). Larger values (or values that become Inf when rounded to float32) are rejected here;
+// before this check such scenes crashed the BVH build.
+template <typename Real>
+double coord_limit() { return std::sqrt(double(std::numeric_limits<Real>::max())) * 0x1p-14; }
+
+void require_limit(const double *p, size_t n, const char *key, double limit, const char *prec) {
+    for (size_t i = 0; i < n; ++i)
+        if (!(std::abs(p[i]) <= limit))
+            fail(std::string("scene array '") + key + "': element " + std::to_string(i) + " = " + std::to_string(p[i]) +
+                 " exceeds " + std::to_string(limit) + " (the largest magnitude usable in " + prec + ")");
+}
+
 void require_range(const int32_t *p, size_t n, int64_t lo, int64_t hi, const char *key) {
     for (size_t i = 0; i < n; ++i)
         if (p[i] < lo || p[i] >= hi)
@@ -176,6 +190,9 @@ public:
         s.object_visibility = scene_array<uint8_t>(a, "object_visibility", {-1}, s.O);
         s.positions = scene_array<double>(a, "positions", {-1, 3}, s.V);
         require_finite(s.positions, 3 * s.V, "positions");
+        const double lim = coord_limit<Real>(), fmax = double(std::numeric_limits<Real>::max());
+        const char *pn = std::is_same_v<Real, float> ? "float32" : "float64";
+        require_limit(s.positions, 3 * s.V, "positions", lim, pn);
         s.triangles = scene_array<int32_t>(a, "triangles", {-1, 3}, s.T);
         require_range(s.triangles, 3 * s.T, 0, int64_t(s.V), "triangles");
         s.corner_normals = scene_array<float>(a, "corner_normals", {int64_t(s.T), 3, 3}, n);
@@ -183,16 +200,27 @@ public:
         s.sphere_center = scene_array<double>(a, "sphere_center", {-1, 3}, s.S);
         require_finite(s.sphere_center, 3 * s.S, "sphere_center");
         s.sphere_radius = scene_array<double>(a, "sphere_radius", {int64_t(s.S)}, n);
-        for (size_t i = 0; i < s.S; ++i)
-            if (!(std::isfinite(s.sphere_radius[i]) && s.sphere_radius[i] > 0))
+        require_limit(s.sphere_center, 3 * s.S, "sphere_center", lim, pn);
+        for (size_t i = 0; i < s.S; ++i) {
+            const double r = s.sphere_radius[i];
+            if (!(std::isfinite(r) && r > 0))
                 fail("scene array 'sphere_radius': radius " + std::to_string(i) + " must be finite and > 0");
+            // r^2 must be a normal number in Real (the tests use r*r) and c +- r must stay in range.
+            const Real rr = Real(r);
+            if (!(rr * rr >= std::numeric_limits<Real>::min()) || !(r <= lim))
+                fail("scene array 'sphere_radius': radius " + std::to_string(i) + " = " + std::to_string(r) +
+                     " is outside the range usable in " + pn);
+        }
         s.plane_point = scene_array<double>(a, "plane_point", {-1, 3}, s.P);
         require_finite(s.plane_point, 3 * s.P, "plane_point");
+        require_limit(s.plane_point, 3 * s.P, "plane_point", lim, pn);
         s.plane_normal = scene_array<double>(a, "plane_normal", {int64_t(s.P), 3}, n);
         require_finite(s.plane_normal, 3 * s.P, "plane_normal");
         for (size_t i = 0; i < s.P; ++i) {
             const double *q = s.plane_normal + 3 * i;
-            if (!(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] > 0)) fail("scene array 'plane_normal': normal " + std::to_string(i) + " is zero");
+            const Real qr[3] = {Real(q[0]), Real(q[1]), Real(q[2])};
+            if (!(qr[0] * qr[0] + qr[1] * qr[1] + qr[2] * qr[2] > 0))
+                fail("scene array 'plane_normal': normal " + std::to_string(i) + " is zero (in " + pn + ")");
         }
 
         ShadeView v;
@@ -237,8 +265,14 @@ public:
         v.light_v = scene_array<double>(a, "light_v", {L, 3}, n);
         v.light_cos_half = scene_array<double>(a, "light_cos_half", {L}, n);
         v.light_blend = scene_array<double>(a, "light_blend", {L}, n);
-        for (const char *k : {"light_position", "light_direction", "light_radiance", "light_u", "light_v"})
+        for (const char *k : {"light_position", "light_direction", "light_radiance", "light_u", "light_v"}) {
             require_finite(scene_array<double>(a, k, {L, 3}, n), 3 * v.L, k);
+            require_limit(scene_array<double>(a, k, {L, 3}, n), 3 * v.L, k, lim, pn);
+        }
+        for (const char *k : {"mat_color", "mat_emission", "mat_phong"})
+            require_limit(scene_array<double>(a, k, {M, 3}, n), 3 * v.M, k, fmax, pn);
+        require_limit(v.mat_phong_exponent, v.M, "mat_phong_exponent", fmax, pn);
+        require_limit(v.mat_ior, v.M, "mat_ior", fmax, pn);
         require_finite(v.light_cos_half, v.L, "light_cos_half");
         require_finite(v.light_blend, v.L, "light_blend");
         v.world_color = scene_array<double>(a, "world_color", {3}, n);
