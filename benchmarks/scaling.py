@@ -4,8 +4,11 @@
     and per-ray trace time (should grow ~ log n), with build / (n log2 n) and time / log2 n printed;
   resolution 128^2 .. 1024^2 on 100k triangles: Mrays/s (flat = linear in pixels);
   threads 1 .. cores: Mrays/s and speed-up;
-  memory per triangle: resident-set growth of building the tracer (/proc/self/statm), and the BVH
-    node bytes (binary 32 B/node + wide 128 B/node).
+  memory per triangle: the tracer's arrays computed from their sizes (float32: vertices 12 B each,
+    indices 12, corner normals 36, material/object/visibility 9, slot geometry 36 + id/vis/order 9
+    per primitive, binary nodes 32 B and wide nodes 128 B, wide count estimated as 1 + binary
+    interior nodes / 3, exact when every wide node is full); RSS deltas are not used because the
+    allocator reuses what the previous size freed.
 Table in out/benchmarks/scaling.md, plot in scaling.png.
 
     .venv/bin/python benchmarks/scaling.py [--tiny]
@@ -24,11 +27,6 @@ from common import OUT_DIR, best_time, camera_rays, machine, markdown_table, mes
 
 from raycast_core import RenderSettings  # noqa: E402
 from raycast_core.backend_cpp import CppTracer  # noqa: E402
-
-
-def rss_bytes() -> int:
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
 def rays(res):
@@ -52,15 +50,15 @@ def main(argv=None) -> int:
         scene, _, _ = mesh_scene(size)
         T = scene.num_triangles
         gc.collect()
-        before = rss_bytes()
         tr = CppTracer(scene, RenderSettings(threads=1))
-        mem = rss_bytes() - before
         info = tr.bvh_info()
         bt = best_time(lambda: CppTracer(scene, RenderSettings(threads=1)), reps)
         bt2 = best_time(lambda: CppTracer(scene, RenderSettings(threads=0)), reps)
         tt = best_time(lambda: tr.intersect(o, d, t0, t1), reps)
         per_ray = tt / n * 1e9
-        node_b = info["nodes"] * 32 + (info["nodes"] // 3 + 1) * 128
+        interior = info["nodes"] - info["leaves"]
+        node_b = info["nodes"] * 32 + (interior // 3 + 1) * 128
+        mem = len(scene.positions) * 12 + T * (12 + 36 + 9 + 36 + 9) + node_b
         size_rows.append((T, f"{bt * 1e3:.1f}", f"{bt2 * 1e3:.1f}", f"{bt / (T * math.log2(T)) * 1e9:.1f}",
                           f"{per_ray:.0f}", f"{per_ray / math.log2(T):.1f}", f"{n / tt / 1e6:.2f}",
                           f"{mem / T:.0f}", f"{node_b / T:.0f}", info["depth"]))
@@ -87,7 +85,7 @@ def main(argv=None) -> int:
     md = ["# Scaling of the C++ core", "", f"machine: {machine()}", "",
           f"## Triangle count ({res}x{res} primary rays, float32 watertight, trace on 1 thread)", "",
           markdown_table(["triangles", "build ms (1 thread)", "build ms (all cores)", "build ns / (n log2 n)",
-                          "trace ns/ray", "ns/ray / log2 n", "Mrays/s", "RSS bytes/tri (tracer)",
+                          "trace ns/ray", "ns/ray / log2 n", "Mrays/s", "tracer bytes/tri (computed)",
                           "BVH bytes/tri", "depth"], size_rows), "",
           f"## Resolution ({scene.num_triangles} triangles, 1 thread)", "",
           markdown_table(["resolution", "rays", "ms", "Mrays/s"], res_rows), "",
