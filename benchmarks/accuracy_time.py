@@ -20,7 +20,7 @@ import sys
 
 import numpy as np
 
-from common import OUT_DIR, machine, markdown_table, median_time, uv_sphere_mesh, write_out
+from common import OUT_DIR, machine, markdown_table, uv_sphere_mesh, write_out
 
 from raycast_core import Material, RenderSettings, SceneBuilder, VIS_ALL, render  # noqa: E402
 from raycast_core import _core, demo_scenes  # noqa: E402
@@ -32,7 +32,7 @@ BASE = RenderSettings(threads=1)  # one thread: less exposed to other jobs on th
 
 def sweep_points(tiny: bool):
     spp = [1, 4] if tiny else [1, 4, 16, 64, 256]
-    pts = [(f"spp={s}", BASE.with_(samples=s)) for s in spp]
+    pts = [(f"spp={s}", BASE.with_(samples=s)) for s in spp if s > 1]
     pts += [(f"max_depth={d}", BASE.with_(max_depth=d)) for d in ([0, 8] if tiny else [0, 1, 2, 4, 8])]
     pts += [("float64", BASE.with_(precision="float64"))]
     pts += [("moller_trumbore", BASE.with_(triangle_test="moller_trumbore"))]
@@ -46,6 +46,16 @@ def sweep_points(tiny: bool):
         pts += [("spp=16 max_depth=4", BASE.with_(samples=16, max_depth=4))]
         pts += [("spp=4 max_depth=2", BASE.with_(samples=4, max_depth=2))]
     return [("defaults", BASE)] + pts
+
+
+def sample_times(fn, repeats: int) -> list:
+    import time
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
 
 
 def rmse(a, b) -> float:
@@ -139,31 +149,35 @@ def main(argv=None) -> int:
     ref_spp = args.ref_spp or (16 if args.tiny else 1024)
     scenes = {"whitted": demo_scenes.whitted_scene(W, H), "diffuse": demo_scenes.diffuse_scene(W, H)}
     print(f"machine: {machine()}; {W}x{H}, reference float64 {ref_spp} spp")
-    refs = {k: render(s, c, BASE.with_(precision="float64", samples=ref_spp)).combined for k, (s, c) in scenes.items()}
+    # Reference: its own jitter seed, so that the spp=ref_spp point is not compared with itself.
+    refs = {k: render(s, c, BASE.with_(precision="float64", samples=ref_spp, seed=12345, threads=0)).combined
+            for k, (s, c) in scenes.items()}
     rows, plot = [], []
     for name, st in sweep_points(args.tiny):
         line = [name]
         for key, (scene, cam) in scenes.items():
             res = render(scene, cam, st)
-            t = median_time(lambda: render(scene, cam, st), reps)
+            ts = sample_times(lambda: render(scene, cam, st), reps)
+            t, tmin = float(np.median(ts)), float(np.min(ts))
             e = rmse(res.combined, refs[key])
             em = (mitsuba_rmse(scene, cam, st, res.combined)
                   if (st.samples == 1 and not args.tiny and not args.no_mitsuba) else float("nan"))
-            line += [f"{t * 1e3:.1f}", f"{e:.2e}", "-" if np.isnan(em) else f"{em:.2e}"]
+            line += [f"{t * 1e3:.1f}", f"{tmin * 1e3:.1f}", f"{e:.2e}", "-" if np.isnan(em) else f"{em:.2e}"]
             if key == "whitted":
-                plot.append((name, t, e, st))
+                plot.append((name, tmin, e, st))
         sh, lk = self_hits(st), leaks(st)
         line += [sh, lk]
         rows.append(line)
         print(" | ".join(str(x) for x in line), flush=True)
     header = ["setting"]
     for key in scenes:
-        header += [f"{key} ms", f"{key} RMSE vs ref", f"{key} RMSE vs Mitsuba"]
+        header += [f"{key} ms (median)", f"{key} ms (min)", f"{key} RMSE vs ref", f"{key} RMSE vs Mitsuba"]
     header += ["self-hits (far scene)", "leaks (seams)"]
     front = pareto([(t, e) for _, t, e, _ in plot])
     md = ["# Accuracy vs time", "", f"machine: {machine()}", "",
           f"Resolution {W}x{H}; reference: float64, {ref_spp} spp (stratified, box filter), all other settings "
-          f"default. Times: median of {reps} renders (1 thread). Pareto front on the Whitted scene: "
+          f"default, reference jitter seed 12345 (the sweep uses seed 0). Times: median and min of {reps} renders (1 thread); "
+          f"the machine is shared, so the Pareto front (Whitted scene) uses the min: "
           + ", ".join(plot[i][0] for i in front), "", markdown_table(header, rows), ""]
     path = write_out("accuracy_time.md", "\n".join(md))
     try:
@@ -179,7 +193,7 @@ def main(argv=None) -> int:
         fi = sorted(front, key=lambda i: ts[i])
         ax.plot(ts[fi], es[fi], "r-", label="Pareto front")
         ax.set_xscale("log"), ax.set_yscale("log")
-        ax.set_xlabel("render time (ms)"), ax.set_ylabel("RMSE vs converged reference")
+        ax.set_xlabel("render time (ms, min of repeats, 1 thread)"), ax.set_ylabel("RMSE vs converged reference")
         ax.set_title(f"Whitted scene {W}x{H}: time vs error")
         ax.legend()
         fig.tight_layout()
