@@ -164,7 +164,8 @@ def dask_cluster(logdir, n_workers=2, timeout=60):
 
     try:
         slog = os.path.join(logdir, "scheduler.log")
-        sch = start([DASK, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard"],
+        sch = start([DASK, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                    "--dashboard-address", "127.0.0.1:0"],
                     slog)
         address = _wait_for(r"Scheduler at:\s+(tcp://127\.0\.0\.1:\d+)", slog, sch,
                             timeout).group(1)
