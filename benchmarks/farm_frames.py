@@ -47,9 +47,11 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=None,
                     help="engine threads per frame (default: the scene's, 0 = all cores)")
     a = ap.parse_args(argv)
+    load0 = os.getloadavg()[0]
     rows = [run(a.scene, a.frames, int(w), a.threads) for w in a.workers.split(",")]
     print(f"{os.path.basename(a.scene)} {rows[0]['size']}, {a.frames} frames, "
-          f"{os.cpu_count()} cores")
+          f"{os.cpu_count()} cores, load average {load0:.1f} -> {os.getloadavg()[0]:.1f} "
+          "(other work on the machine skews the table)")
     print(f"{'workers':>7} {'wall s':>8} {'start s':>8} {'frames/min':>11} {'f/min excl start':>17}"
           f" {'task s (median)':>16} {'render s (median)':>18}")
     for x in rows:
