@@ -17,39 +17,9 @@ from .render_frame import SCENE_FAILURE
 
 
 def run_blend(blend, out, res_scale=1.0, aa=2, backend="cpp"):
-    """One .blend through ``python -m validation``'s own per-scene code -> SceneRun.
-
-    Uses ``validation.run_blend`` when the harness offers it (the API asked for: the body of its
-    per-scene loop as a function); until then runs ``validation.__main__.main`` on this one scene
-    with ``write_report`` intercepted, so the farm can never drift from the harness.
-    """
+    """One .blend through the harness's own per-scene code (``validation.run_blend``) -> SceneRun."""
     import validation
-    if hasattr(validation, "run_blend"):
-        return validation.run_blend(blend, out, res_scale=res_scale, aa=aa, backend=backend)
-    import contextlib
-    import io
-    from validation import __main__ as vmain
-    from validation import report
-    captured = []
-    real = report.write_report
-
-    def capture(runs, out_dir, *a, **k):
-        captured.extend(runs)
-        return os.path.join(out_dir, "report.html"), os.path.join(out_dir, "report.json")
-
-    err = io.StringIO()
-    report.write_report = capture
-    try:
-        with contextlib.redirect_stderr(err):
-            code = vmain.main([blend, "--out", out, "--res-scale", str(res_scale),
-                               "--aa", str(aa), "--backend", backend])
-    finally:
-        report.write_report = real
-    sys.stderr.write(err.getvalue())
-    if len(captured) != 1:
-        lines = [ln for ln in err.getvalue().splitlines() if "ERROR" in ln] or [f"exit {code}"]
-        raise RuntimeError(lines[-1].split("ERROR", 1)[-1].strip())
-    return captured[0]
+    return validation.run_blend(blend, out, res_scale=res_scale, aa=aa, backend=backend)
 
 
 def main(argv=None):

@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     if not args.blends and not args.demo:
         ap.error("give .blend files and/or --demo")
     from raycast_core import RenderSettings
-    from .pipeline import run_scene
+    from .pipeline import run_blend, run_scene
     from .report import write_report
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -54,20 +54,12 @@ def main(argv=None) -> int:
         try:
             if kind == "demo":
                 _, scene, camera = item
-                settings, cycles, notes = RenderSettings(), None, []
+                run = run_scene(name, scene, camera, RenderSettings(backend=args.backend),
+                                aa_axis=args.aa, cycles=None, progress=say)
+                run.notes = list(scene.warnings) + run.notes
             else:
-                from . import cycles_reference as cr
-                say("loading and exporting with the add-on")
-                scene, camera, settings, notes = cr.load_and_export(item, args.res_scale)
-                import bpy
-                notes += cr.configure_pixel_centre(bpy.context.scene)
-                per_light = cr.direct_light_comparable(scene)[0]
-                say("Cycles (pixel centres" + (", once per light)" if per_light else ")"))
-                cycles = cr.render_cycles(bpy.context.scene, str(out / f"{name}_cycles.exr"),
-                                          per_light=per_light)
-            run = run_scene(name, scene, camera, settings.with_(backend=args.backend),
-                            aa_axis=args.aa, cycles=cycles, progress=say)
-            run.notes = list(notes) + list(scene.warnings) + run.notes
+                run = run_blend(item, out, res_scale=args.res_scale, aa=args.aa,
+                                backend=args.backend, progress=say)
             runs.append(run)
             say("PASS" if run.passed else "FAIL")
         except Exception as e:          # noqa: BLE001 - report and go on with the next scene

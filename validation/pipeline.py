@@ -234,3 +234,30 @@ def run_scene(name, scene, camera, settings: RenderSettings | None = None, aa_ax
                 run.notes.append(f"'{name}': Cycles checks {(m & checked).sum()} of the {m.sum()} "
                                  "pixels masked from the Mitsuba radiance checks")
     return run
+
+
+def run_blend(blend, out_dir, res_scale: float = 1.0, aa: int = 2, backend: str = "cpp",
+              progress=None) -> SceneRun:
+    """One .blend end to end: export with the add-on (bpy), Cycles at pixel centres (once per
+    light where that makes its direct light exact), then ``run_scene``. Raises on error.
+
+    This is the per-scene body of ``python -m validation``; the farm calls it on its workers.
+    """
+    from pathlib import Path
+
+    import bpy
+
+    from . import cycles_reference as cr
+    say = progress or (lambda stage: None)
+    name = Path(blend).stem
+    say("loading and exporting with the add-on")
+    scene, camera, settings, notes = cr.load_and_export(str(blend), res_scale)
+    notes += cr.configure_pixel_centre(bpy.context.scene)
+    per_light = cr.direct_light_comparable(scene)[0]
+    say("Cycles (pixel centres" + (", once per light)" if per_light else ")"))
+    cycles = cr.render_cycles(bpy.context.scene, str(Path(out_dir) / f"{name}_cycles.exr"),
+                              per_light=per_light)
+    run = run_scene(name, scene, camera, settings.with_(backend=backend), aa_axis=aa,
+                    cycles=cycles, progress=say)
+    run.notes = list(notes) + list(scene.warnings) + run.notes
+    return run
