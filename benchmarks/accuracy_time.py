@@ -127,10 +127,11 @@ def mitsuba_rmse(scene, cam, settings, ours_combined):
 
 
 def pareto(points):
-    """Indices of the points no other point beats in both time and error."""
+    """Indices of the points no other point beats in both time and error (errors within 1 % count
+    as equal, so a slower point with the same error is not on the front)."""
     idx = []
     for i, (t, e) in enumerate(points):
-        if not any((t2 <= t and e2 <= e) and (t2 < t or e2 < e) for j, (t2, e2) in enumerate(points) if j != i):
+        if not any(t2 <= t and e2 <= e * 1.01 and (t2 < t or e2 < e) for j, (t2, e2) in enumerate(points) if j != i):
             idx.append(i)
     return idx
 

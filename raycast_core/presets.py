@@ -7,7 +7,7 @@ offsets) cost no measurable time over the fast ones while the fast ones fail the
 (Moeller-Trumbore leaks through mesh seams, the fixed offset self-hits far from the origin), so
 every preset keeps them; float64 costs time without lowering the image error at these sample
 counts, so only the reference preset uses it. Samples per pixel are what buys image error; the
-max depth only matters for mirror-in-glass paths (depth 2 already holds most of it).
+max depth only matters up to 4 bounces on the bundled scenes (0: 1.0e-1, 2: 3.7e-2, 4 and 8: 3.49e-2).
 """
 from __future__ import annotations
 
@@ -20,21 +20,22 @@ from .settings import RenderSettings
 class Preset:
     name: str
     settings: RenderSettings
-    measured_ms: float          # median render time, Whitted scene 160x120, 1 thread
-    measured_rmse: float        # RMSE of linear RGB vs the converged reference (float64, 1024 spp)
+    measured_ms: float          # render time (min of repeats), Whitted scene 160x120, 1 thread
+    measured_rmse: float        # RMSE of linear RGB vs the converged reference (float64, 256 spp,
+                                # own jitter seed; ~1e-3 is that reference's own noise floor)
     description: str
 
 
 PRESETS = {
     "draft": Preset(
-        "draft", RenderSettings(samples=1, max_depth=2), 24.0, 3.7e-2,
-        "pixel centres, 2 bounces: interactive previews"),
+        "draft", RenderSettings(samples=1, max_depth=4), 9.2, 3.49e-2,
+        "pixel centres, 4 bounces (the image stops changing past 4 here): interactive previews"),
     "final": Preset(
-        "final", RenderSettings(samples=16, max_depth=8), 200.0, 7.9e-3,
-        "16 stratified samples, 8 bounces: anti-aliased stills (error ~4.5x lower than draft)"),
+        "final", RenderSettings(samples=16, max_depth=8), 172.0, 7.90e-3,
+        "16 stratified samples, 8 bounces: anti-aliased stills (error 4.4x lower than draft)"),
     "reference": Preset(
-        "reference", RenderSettings(samples=256, max_depth=16, precision="float64"), 6000.0, 1.0e-3,
-        "256 samples in float64, 16 bounces: ground truth for comparisons"),
+        "reference", RenderSettings(samples=256, max_depth=16, precision="float64"), 4741.0, 1.36e-3,
+        "256 samples in float64, 16 bounces: ground truth for comparisons (at the reference's noise floor)"),
 }
 
 
