@@ -31,7 +31,8 @@ import numpy as np
 
 from raycast_core import Material, OrthographicCamera, PerspectiveCamera, SceneBuilder
 
-from .export import GEOMETRY_TYPES, _is_analytic_sphere, _visibility, render_settings_from_scene
+from .export import (GEOMETRY_TYPES, _is_analytic_sphere, _matrix, _visibility, area_light_samples,
+                     render_settings_from_scene, rendered_instances)
 from .export.lights import light_from_object
 from .export.materials import MaterialExporter
 from .export.mesh import read_mesh, sphere_from_object, to_world
@@ -108,10 +109,6 @@ class Snapshot:
     warnings: tuple
 
 
-def _matrix(m) -> np.ndarray:
-    return np.array([list(row) for row in m], dtype=np.float64)
-
-
 def _orig_name(idb) -> str:
     o = getattr(idb, "original", None) or idb
     return getattr(o, "name_full", o.name)
@@ -182,19 +179,14 @@ class ViewportSession:
         settings = render_settings_from_scene(scene, self.backend_override)
         log.settings = not full and settings != self._settings
         self._settings = settings
-        props = getattr(scene, "whitted", None)
-        area_samples = int(getattr(props, "area_samples", 4))
+        area_samples = area_light_samples(scene)
         if world_dirty or scene.world is None or self._world is None:
             wc = world_color(scene.world)
             log.world = not full and (world_dirty or wc[0] != self._world[0])
             self._world = (tuple(wc[0]), tuple(wc[1]))
         seen = set()
-        for inst in depsgraph.object_instances:
+        for inst in rendered_instances(depsgraph):
             ob = inst.object
-            if not inst.is_instance and not inst.show_self:
-                continue
-            if getattr(ob.original, "hide_render", False) and not inst.is_instance:
-                continue
             if ob.type != "LIGHT" and ob.type not in GEOMETRY_TYPES:
                 continue
             oname = _orig_name(ob)

@@ -23,7 +23,7 @@ from raycast_core import (RenderSettings, SceneBuilder, SceneError, VIS_CAMERA, 
                           VIS_SHADOW, VIS_TRANSMISSION)
 from raycast_core.camera import CameraError
 
-from .camera import camera_from_object, resolution, crop_camera, border_pixels   # noqa: F401
+from .camera import _matrix, camera_from_object, resolution, crop_camera, border_pixels  # noqa: F401
 from .lights import light_from_object
 from .materials import MaterialExporter
 from .mesh import MeshCache, sphere_from_object, to_world
@@ -81,8 +81,20 @@ def _is_analytic_sphere(ob) -> bool:
     return any(bool(orig.get(k, False)) for k in SPHERE_PROP)
 
 
-def _matrix(m) -> np.ndarray:
-    return np.array([list(row) for row in m], dtype=np.float64)
+def area_light_samples(scene) -> int:
+    """Samples per axis of area lights (``scene.whitted.area_samples``; 4 without our props)."""
+    return int(getattr(getattr(scene, "whitted", None), "area_samples", 4))
+
+
+def rendered_instances(depsgraph):
+    """The entries of ``depsgraph.object_instances`` a render shows: instances, and objects that
+    show themselves and are not hidden from render (each valid until the next one is yielded)."""
+    for inst in depsgraph.object_instances:
+        if not inst.is_instance and not inst.show_self:
+            continue
+        if getattr(inst.object.original, "hide_render", False) and not inst.is_instance:
+            continue
+        yield inst
 
 
 def export_scene(depsgraph, scene=None, camera_override=None, backend_override=None):
@@ -94,8 +106,7 @@ def export_scene(depsgraph, scene=None, camera_override=None, backend_override=N
         settings = render_settings_from_scene(scene, backend_override)
     except ValueError as e:
         raise ExportError(f"invalid render settings: {e}") from e
-    props = getattr(scene, "whitted", None)
-    area_samples = int(getattr(props, "area_samples", 4))
+    area_samples = area_light_samples(scene)
 
     cam_obj = camera_override or scene.camera
     if cam_obj is None:
@@ -115,12 +126,8 @@ def export_scene(depsgraph, scene=None, camera_override=None, backend_override=N
     builder.set_world(wc)
     n_inst = n_obj = n_spheres = n_lights = 0
     try:
-        for inst in depsgraph.object_instances:
+        for inst in rendered_instances(depsgraph):
             ob = inst.object
-            if not inst.is_instance and not inst.show_self:
-                continue
-            if getattr(ob.original, "hide_render", False) and not inst.is_instance:
-                continue
             if ob.type == "LIGHT":
                 light, lw = light_from_object(ob, _matrix(inst.matrix_world), version,
                                               area_samples)
