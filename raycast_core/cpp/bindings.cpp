@@ -108,6 +108,12 @@ void require_limit(const double *p, size_t n, const char *key, double limit, con
                  " exceeds " + std::to_string(limit) + " (the largest magnitude usable in " + prec + ")");
 }
 
+// Scene coordinates: finite, then within the tracer precision's limit (coord_limit).
+void require_coords(const double *p, size_t n, const char *key, double limit, const char *prec) {
+    require_finite(p, n, key);
+    require_limit(p, n, key, limit, prec);
+}
+
 void require_range(const int32_t *p, size_t n, int64_t lo, int64_t hi, const char *key) {
     for (size_t i = 0; i < n; ++i)
         if (p[i] < lo || p[i] >= hi)
@@ -188,19 +194,17 @@ public:
         SceneView s;
         size_t n;
         s.object_visibility = scene_array<uint8_t>(a, "object_visibility", {-1}, s.O);
-        s.positions = scene_array<double>(a, "positions", {-1, 3}, s.V);
-        require_finite(s.positions, 3 * s.V, "positions");
         const double lim = coord_limit<Real>(), fmax = double(std::numeric_limits<Real>::max());
         const char *pn = std::is_same_v<Real, float> ? "float32" : "float64";
-        require_limit(s.positions, 3 * s.V, "positions", lim, pn);
+        s.positions = scene_array<double>(a, "positions", {-1, 3}, s.V);
+        require_coords(s.positions, 3 * s.V, "positions", lim, pn);
         s.triangles = scene_array<int32_t>(a, "triangles", {-1, 3}, s.T);
         require_range(s.triangles, 3 * s.T, 0, int64_t(s.V), "triangles");
         s.corner_normals = scene_array<float>(a, "corner_normals", {int64_t(s.T), 3, 3}, n);
         require_finite(s.corner_normals, 9 * s.T, "corner_normals");
         s.sphere_center = scene_array<double>(a, "sphere_center", {-1, 3}, s.S);
-        require_finite(s.sphere_center, 3 * s.S, "sphere_center");
+        require_coords(s.sphere_center, 3 * s.S, "sphere_center", lim, pn);
         s.sphere_radius = scene_array<double>(a, "sphere_radius", {int64_t(s.S)}, n);
-        require_limit(s.sphere_center, 3 * s.S, "sphere_center", lim, pn);
         for (size_t i = 0; i < s.S; ++i) {
             const double r = s.sphere_radius[i];
             if (!(std::isfinite(r) && r > 0))
@@ -212,8 +216,7 @@ public:
                      " is outside the range usable in " + pn);
         }
         s.plane_point = scene_array<double>(a, "plane_point", {-1, 3}, s.P);
-        require_finite(s.plane_point, 3 * s.P, "plane_point");
-        require_limit(s.plane_point, 3 * s.P, "plane_point", lim, pn);
+        require_coords(s.plane_point, 3 * s.P, "plane_point", lim, pn);
         s.plane_normal = scene_array<double>(a, "plane_normal", {int64_t(s.P), 3}, n);
         require_finite(s.plane_normal, 3 * s.P, "plane_normal");
         for (size_t i = 0; i < s.P; ++i) {
@@ -265,10 +268,8 @@ public:
         v.light_v = scene_array<double>(a, "light_v", {L, 3}, n);
         v.light_cos_half = scene_array<double>(a, "light_cos_half", {L}, n);
         v.light_blend = scene_array<double>(a, "light_blend", {L}, n);
-        for (const char *k : {"light_position", "light_direction", "light_radiance", "light_u", "light_v"}) {
-            require_finite(scene_array<double>(a, k, {L, 3}, n), 3 * v.L, k);
-            require_limit(scene_array<double>(a, k, {L, 3}, n), 3 * v.L, k, lim, pn);
-        }
+        for (const char *k : {"light_position", "light_direction", "light_radiance", "light_u", "light_v"})
+            require_coords(scene_array<double>(a, k, {L, 3}, n), 3 * v.L, k, lim, pn);
         for (const char *k : {"mat_color", "mat_emission", "mat_phong"})
             require_limit(scene_array<double>(a, k, {M, 3}, n), 3 * v.M, k, fmax, pn);
         require_limit(v.mat_phong_exponent, v.M, "mat_phong_exponent", fmax, pn);
