@@ -103,8 +103,7 @@ def test_triangle_analytic(prec, algo):
     np.testing.assert_allclose(h.bary[2], [0.25, 0.5], atol=tol)      # back face hit as well
     np.testing.assert_allclose(h.position[0], [0.25, 0.5, 0], atol=tol)
     np.testing.assert_allclose(h.geom_normal[0], [0, 0, 1], atol=tol)
-    ns = np.array([0.25, 0.25, 0.5]) * 0 + 0.25 * np.array([0, 0, 1.0]) + 0.25 * np.array([1, 0, 0.0]) \
-        + 0.5 * np.array([0, 1, 0.0])
+    ns = 0.25 * np.array([0, 0, 1.0]) + 0.25 * np.array([1, 0, 0.0]) + 0.5 * np.array([0, 1, 0.0])
     np.testing.assert_allclose(h.shading_normal[0], ns / np.linalg.norm(ns), atol=tol)
     assert h.prim_id.tolist() == [0, -1, 0]
 
@@ -487,7 +486,6 @@ def test_bvh_matches_brute_force(mask):
 def test_bvh_build_is_deterministic_and_threads_do_not_change_results():
     rng = np.random.default_rng(31)
     sc = _random_scene(rng, ntri=2000, nsph=100)
-    b = SceneBuilder()
     n = 5000
     o = rng.uniform(-15, 15, (n, 3))
     d = rng.normal(size=(n, 3)); d /= np.linalg.norm(d, axis=1, keepdims=True)
