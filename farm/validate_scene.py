@@ -16,12 +16,6 @@ import traceback
 from .render_frame import SCENE_FAILURE
 
 
-def run_blend(blend, out, res_scale=1.0, aa=2, backend="cpp"):
-    """One .blend through the harness's own per-scene code (``validation.run_blend``) -> SceneRun."""
-    import validation
-    return validation.run_blend(blend, out, res_scale=res_scale, aa=aa, backend=backend)
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="farm.validate_scene")
     ap.add_argument("blend")
@@ -36,7 +30,9 @@ def main(argv=None):
     try:
         if not os.path.isfile(a.blend):
             raise FileNotFoundError(f"no such .blend: {a.blend}")
-        run = run_blend(os.path.abspath(a.blend), a.out, a.res_scale, a.aa, a.backend)
+        import validation               # the harness's own per-scene code -> SceneRun
+        run = validation.run_blend(os.path.abspath(a.blend), a.out, res_scale=a.res_scale, aa=a.aa,
+                                   backend=a.backend)
     except Exception as e:  # noqa: BLE001 - like validation's "could not run" (exit 3)
         traceback.print_exc()
         print("FARM_RESULT: " + json.dumps({"error": f"{type(e).__name__}: {e}", "kind": "scene"}),
