@@ -1,6 +1,6 @@
 """The C++ core on its own: analytic cases of every intersection algorithm (float32 and float64),
-the intersection hard cases of /work/shared/docs/robustness.md, BVH vs brute force, visibility
-masks, tie-breaking, offsets and thread-count determinism.
+the intersection hard cases of /work/shared/docs/robustness.md, tie-breaking, error bounds,
+offsets and a closed-form shade (BVH, masks and thread counts: test_cpp_bvh.py).
 
 Expected values come from closed forms or from float64 NumPy computations written here, never
 from the C++ core itself.
@@ -8,44 +8,10 @@ from the C++ core itself.
 import numpy as np
 import pytest
 
-from raycast_core import Light, Material, RenderSettings, SceneBuilder
+from core_helpers import EPS, PRECISIONS, SPHERE_TESTS, TRI_TESTS, quad_scene, sphere_scene, tracer
+from raycast_core import Light, Material, SceneBuilder
 from raycast_core import _core
-from raycast_core.backend_cpp import CppTracer
 from raycast_core.plan import EffectPlan
-from raycast_core.scene import VIS_ALL, VIS_CAMERA, VIS_SHADOW
-
-PRECISIONS = ("float32", "float64")
-SPHERE_TESTS = ("robust", "algebraic", "geometric")
-TRI_TESTS = ("watertight", "moller_trumbore")
-EPS = {"float32": 2.0**-24, "float64": 2.0**-53}
-
-
-def gamma(n, prec):
-    e = EPS[prec]
-    return n * e / (1 - n * e)
-
-
-def quad_scene(extra=None):
-    b = SceneBuilder()
-    b.add_material(Material())
-    b.add_object("quad")
-    v = np.array([(-1, -1, 0), (-1, 1, 0), (1, 1, 0), (1, -1, 0)], float)
-    b.add_mesh(v, [(0, 1, 2), (2, 3, 0)])
-    if extra:
-        extra(b)
-    return b.build()
-
-
-def sphere_scene(center, radius):
-    b = SceneBuilder()
-    b.add_material(Material())
-    b.add_object("s")
-    b.add_sphere(center, radius)
-    return b.build()
-
-
-def tracer(scene, **kw):
-    return CppTracer(scene, RenderSettings(**kw))
 
 
 # -- analytic cases -------------------------------------------------------------------------
@@ -410,136 +376,6 @@ def test_offset_strategies(prec):
     assert bits(ul[1, 2]) - bits(p[1, 2]) == int(scale_bits * 0.8 if prec == "float32" else
                                                    np.int64(scale_bits * np.float64(np.asarray(0.8, prec))))
     assert bits(ul[0, 2]) - bits(p[0, 2]) == -scale_bits
-
-
-# -- BVH ----------------------------------------------------------------------------------------
-def _random_scene(rng, ntri=300, nsph=30, vis=None):
-    b = SceneBuilder()
-    b.add_material(Material())
-    objs = [b.add_object(f"o{i}", visibility=(vis[i] if vis else VIS_ALL)) for i in range(4)]
-    for i in range(ntri):
-        c = rng.uniform(-10, 10, 3)
-        b.add_mesh(c + rng.normal(size=(3, 3)), [(0, 1, 2)], object_id=objs[i % 4])
-    for i in range(nsph):
-        b.add_sphere(rng.uniform(-10, 10, 3), rng.uniform(0.2, 1.5), object_id=objs[i % 4])
-    return b.build()
-
-
-def _brute_force(sc, o, d, mask):
-    """float64 closest hit by Moller-Trumbore + the quadratic, over every primitive (NumPy)."""
-    n = len(o)
-    best_t = np.full(n, np.inf)
-    best_i = np.full(n, -1)
-    vis = sc.object_visibility
-    p = sc.positions[sc.triangles]
-    for i in range(sc.num_triangles):
-        if not vis[sc.tri_object[i]] & mask:
-            continue
-        e1, e2 = p[i, 1] - p[i, 0], p[i, 2] - p[i, 0]
-        P = np.cross(d, e2)
-        det = P @ e1
-        with np.errstate(divide="ignore", invalid="ignore"):
-            T = o - p[i, 0]
-            u = np.sum(T * P, 1) / det
-            Q = np.cross(T, e1)
-            v = np.sum(d * Q, 1) / det
-            t = (Q @ e2) / det
-        ok = (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < best_t)
-        best_t[ok], best_i[ok] = t[ok], i
-    for k in range(sc.num_spheres):
-        if not vis[sc.sphere_object[k]] & mask:
-            continue
-        f = o - sc.sphere_center[k]
-        bq = -np.sum(f * d, 1)
-        disc = sc.sphere_radius[k] ** 2 - np.sum((f + bq[:, None] * d) ** 2, 1)
-        sq = np.sqrt(np.maximum(disc, 0))
-        for t in (bq - sq, bq + sq):
-            ok = (disc >= 0) & (t > 0) & (t < best_t)
-            best_t[ok], best_i[ok] = t[ok], sc.num_triangles + k
-    return best_t, best_i
-
-
-@pytest.mark.parametrize("mask", [VIS_ALL, VIS_SHADOW])
-def test_bvh_matches_brute_force(mask):
-    rng = np.random.default_rng(21)
-    sc = _random_scene(rng, vis=[VIS_ALL, VIS_CAMERA, VIS_SHADOW, VIS_CAMERA | VIS_SHADOW])
-    n = 3000
-    o = rng.uniform(-15, 15, (n, 3))
-    d = rng.normal(size=(n, 3)); d /= np.linalg.norm(d, axis=1, keepdims=True)
-    t_exp, i_exp = _brute_force(sc, o, d, mask)
-    for algo in TRI_TESTS:
-        tr = tracer(sc, precision="float64", triangle_test=algo)
-        info = tr.bvh_info()
-        assert info["node_bytes"] == 32 and info["max_leaf_size"] <= 8 and info["depth"] < 64
-        h = tr.intersect(o, d, 0, np.inf, mask)
-        # float64 random rays: none is within rounding (1e-12) of an edge, so ids agree exactly.
-        np.testing.assert_array_equal(h.prim_id, i_exp)
-        hit = i_exp >= 0
-        np.testing.assert_allclose(h.t[hit], t_exp[hit], rtol=1e-9)
-        occ = tr.occluded(o, d, 0, np.inf, mask)
-        np.testing.assert_array_equal(occ, hit)
-        # occlusion respects tmax: segments ending just before the first hit are free.
-        occ2 = tr.occluded(o[hit], d[hit], 0, t_exp[hit] * (1 - 1e-9), mask)
-        assert not occ2.any()
-
-
-def test_bvh_build_is_deterministic_and_threads_do_not_change_results():
-    rng = np.random.default_rng(31)
-    sc = _random_scene(rng, ntri=2000, nsph=100)
-    n = 5000
-    o = rng.uniform(-15, 15, (n, 3))
-    d = rng.normal(size=(n, 3)); d /= np.linalg.norm(d, axis=1, keepdims=True)
-    results = []
-    for threads in (1, 2, 3, 0):
-        tr = tracer(sc, precision="float32", threads=threads)
-        results.append((tr.bvh_info(), tr.intersect(o, d, 0, np.inf), tr.occluded(o, d, 0, np.inf)))
-    for info, h, occ in results[1:]:
-        assert info == results[0][0]
-        for a, b_ in zip(h, results[0][1]):
-            np.testing.assert_array_equal(a, b_)
-        np.testing.assert_array_equal(occ, results[0][2])
-
-
-def test_shade_threads_deterministic():
-    rng = np.random.default_rng(41)
-    b = SceneBuilder()
-    b.add_material(Material("d", color=(0.7, 0.6, 0.5), phong=(0.2, 0.2, 0.2)))
-    b.add_material(Material("m", kind="conductor", color=(0.9, 0.9, 0.9)))
-    b.add_material(Material("g", kind="dielectric", color=(1, 1, 1), ior=1.5))
-    b.add_object("o")
-    for i in range(30):
-        b.add_sphere(rng.uniform(-5, 5, 3), rng.uniform(0.3, 1.0), material=i % 3)
-    b.add_plane((0, 0, -6), (0, 0, 1))
-    b.add_light(Light("point", position=(0, 0, 10), radiance=(200, 200, 200)))
-    b.add_light(Light("area_disk", position=(5, 5, 8), direction=(0, 0, -1), samples=2))
-    sc = b.build()
-    n = 3000
-    o = np.tile([0, -20, 2.0], (n, 1))
-    d = rng.normal(size=(n, 3)) * 0.2 + [0, 1, 0]; d /= np.linalg.norm(d, axis=1, keepdims=True)
-    plan = EffectPlan(True, np.array([True, True]), True, True, 6)
-    base = None
-    for threads in (1, 2, 4):
-        r = tracer(sc, threads=threads).shade(o, d, 0, np.inf, plan)
-        if base is None:
-            base = r
-            assert r.counts["reflection"] > 0 and r.counts["refraction"] > 0 and r.counts["shadow"] > 0
-            continue
-        for a, b_ in zip(r[:-1], base[:-1]):
-            np.testing.assert_array_equal(a, b_)
-        assert r.counts == base.counts
-
-
-def test_visibility_mask():
-    def add(b):
-        hidden = b.add_object("hidden", visibility=VIS_SHADOW)
-        b.add_sphere((0, 0, 3), 1.0, object_id=hidden)
-    tr = tracer(quad_scene(add))
-    o, d = [[0.1, 0.1, 10]], [[0, 0, -1]]
-    assert tr.intersect(o, d, 0, np.inf, VIS_CAMERA).prim_id[0] == 0      # sees through the sphere
-    assert tr.intersect(o, d, 0, np.inf, VIS_SHADOW).prim_id[0] == 2      # shadow rays see it
-    assert tr.intersect(o, d, 0, np.inf, 0).prim_id[0] == -1
-    assert tr.occluded([[0.1, 0.1, 2.5]], [[0, 0, 1]], 0, np.inf, VIS_SHADOW)[0]
-    assert not tr.occluded([[0.1, 0.1, 2.5]], [[0, 0, 1]], 0, np.inf, VIS_CAMERA)[0]
 
 
 def test_shade_simple_lambert_closed_form():
