@@ -1,4 +1,5 @@
-"""Blender's own Cycles (bpy module) as a pixel-centre reference. The only bpy user in validation/.
+"""Blender's own Cycles (bpy module) as a pixel-centre reference. The only bpy user in validation/
+apart from ``pipeline.run_blend``, which hands it ``bpy.context.scene``.
 
 ``configure_pixel_centre(bscene, direct_only=True) -> list[str]`` sets Cycles to one sample at the
 pixel centre (samples 1, BOX filter of width 0.01 px, no denoising, no adaptive sampling, light
