@@ -1,5 +1,6 @@
 """Shared by the C++ core tests (test_cpp_core.py, test_cpp_bvh.py): the settings they sweep,
-float rounding constants, two small scenes and a CppTracer from keyword settings."""
+float rounding constants, two small scenes, a CppTracer from keyword settings, and the float64
+ray-sphere answer (also used by test_robustness_cases.py)."""
 import numpy as np
 
 from raycast_core import Material, RenderSettings, SceneBuilder
@@ -32,3 +33,20 @@ def sphere_scene(center, radius):
 
 def tracer(scene, **kw):
     return CppTracer(scene, RenderSettings(**kw))
+
+
+def line_sphere_f64(o, d, c, r):
+    """float64 (hit, nearest root t, discriminant r² − dist(c, line)²) for the given (float32) rays.
+
+    float32 directions are unit only to ~1e-7, which matters for short t next to a large sphere:
+    solve a t² − 2 b t + c = 0 with a = |d|² exactly (in float64), stable root form.
+    """
+    o, d = o.astype(np.float64), d.astype(np.float64)
+    a = np.sum(d * d, 1)
+    f = o - c
+    b = -np.sum(f * d, 1)
+    l = f + (b / a)[:, None] * d              # f minus its projection on the line
+    disc = r * r - np.sum(l * l, 1)           # r² − (distance from c to the line)²
+    cc = np.sum(f * f, 1) - r * r
+    t = cc / (b + np.sqrt(a * np.maximum(disc, 0)))   # the near root for b > 0 (sphere ahead)
+    return disc > 0, t, disc

@@ -8,7 +8,8 @@ from the C++ core itself.
 import numpy as np
 import pytest
 
-from core_helpers import EPS, PRECISIONS, SPHERE_TESTS, TRI_TESTS, quad_scene, sphere_scene, tracer
+from core_helpers import (EPS, PRECISIONS, SPHERE_TESTS, TRI_TESTS, line_sphere_f64, quad_scene,
+                          sphere_scene, tracer)
 from raycast_core import Light, Material, SceneBuilder
 from raycast_core import _core
 from raycast_core.plan import EffectPlan
@@ -118,21 +119,6 @@ def test_ties_go_to_smallest_prim_id():
 
 
 # -- robustness.md hard cases -----------------------------------------------------------------
-def _line_sphere_f64(o, d, c, r):
-    """Exact-ish (float64) nearest positive root and hit flag for float32 rays."""
-    # float32 directions are unit only to ~1e-7, which matters for short t next to a large
-    # sphere: solve a t^2 - 2 b t + c = 0 with a = |d|^2 exactly (in float64), stable root form.
-    o, d = o.astype(np.float64), d.astype(np.float64)
-    a = np.sum(d * d, 1)
-    f = o - c
-    b = -np.sum(f * d, 1)
-    l = f + (b / a)[:, None] * d              # f minus its projection on the line
-    disc = r * r - np.sum(l * l, 1)           # r^2 - (distance from c to the line)^2
-    cc = np.sum(f * f, 1) - r * r
-    t = cc / (b + np.sqrt(a * np.maximum(disc, 0)))   # the near root for b > 0 (sphere ahead)
-    return disc > 0, t, disc
-
-
 def test_small_far_sphere():
     """Case 1: unit sphere at (1e5,0,0), rays towards (1e5,h,0): hit iff h < 1, rel. t error < 1e-6."""
     c = np.array([1e5, 0, 0])
@@ -140,7 +126,7 @@ def test_small_far_sphere():
     d = np.c_[np.full(2000, 1e5), h_, np.zeros(2000)]
     d = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
     o = np.zeros((2000, 3), np.float32)
-    hit_exp, t_exp, disc = _line_sphere_f64(o, d, c, 1.0)
+    hit_exp, t_exp, disc = line_sphere_f64(o, d, c, 1.0)
     sure = np.abs(disc) > 1e-5     # float32 rounding of d moves the line by ~1e-7*|h|: skip that band
     assert sure.sum() > 1990
     res = tracer(sphere_scene(c, 1.0), precision="float32").intersect(o, d, 0, np.inf)
@@ -177,7 +163,7 @@ def test_origin_above_huge_sphere():
     az = rng.uniform(0, 2 * np.pi, n)
     d = np.c_[np.cos(elev) * np.cos(az), np.cos(elev) * np.sin(az), -np.sin(elev)].astype(np.float32)
     o = np.tile(np.float32([0, 0, 0.01]), (n, 1))
-    hit_exp, t_exp, _ = _line_sphere_f64(o, d, c, R)
+    hit_exp, t_exp, _ = line_sphere_f64(o, d, c, R)
     assert hit_exp.all()
     res = tracer(sphere_scene(c, R), precision="float32").intersect(o, d, 0, np.inf)
     assert (res.prim_id == 0).all()

@@ -18,6 +18,7 @@ import time
 import numpy as np
 import pytest
 
+from core_helpers import EPS, PRECISIONS, line_sphere_f64
 from raycast_core import Material, RenderSettings, SceneBuilder
 from raycast_core.backends import make_tracer
 from raycast_core.plan import EffectPlan
@@ -25,8 +26,6 @@ from raycast_core.reference.offset import offset_ray_origin
 from raycast_core.reference.triangle import triangle_t
 
 BACKENDS = ("cpp", "reference")
-PRECISIONS = ("float32", "float64")
-EPS = {"float32": 2.0**-24, "float64": 2.0**-53}
 
 
 def _tracer(scene, backend, prec, **kw):
@@ -50,18 +49,6 @@ def _one(prims, materials=(Material(),)):
     return b
 
 
-def _line_sphere_f64(o, d, c, r):
-    """float64 nearest root and the discriminant r² − dist(c, line)² for the given (float32) rays."""
-    o, d = o.astype(np.float64), d.astype(np.float64)
-    a = np.sum(d * d, 1)
-    f = o - c
-    b = -np.sum(f * d, 1)
-    l = f + (b / a)[:, None] * d
-    disc = r * r - np.sum(l * l, 1)
-    cc = np.sum(f * f, 1) - r * r
-    return disc > 0, cc / (b + np.sqrt(a * np.maximum(disc, 0))), disc
-
-
 # -- spheres (setting: sphere_test) --------------------------------------------------------------
 def case1_small_far_sphere(backend, prec, setting):
     """Unit sphere at (1e5,0,0), 2000 rays towards (1e5,h,0): hit iff h < 1, relative t error < 1e-6."""
@@ -70,7 +57,7 @@ def case1_small_far_sphere(backend, prec, setting):
     d = np.c_[np.full(2000, 1e5), h_, np.zeros(2000)]
     d = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(prec)
     o = np.zeros((2000, 3), prec)
-    hit_exp, t_exp, disc = _line_sphere_f64(o, d, c, 1.0)
+    hit_exp, t_exp, disc = line_sphere_f64(o, d, c, 1.0)
     sure = np.abs(disc) > 1e-5     # rounding of d moves the line by ~1e-7|h|: skip that band
     res = _isect(_tracer(_one([("sphere", c, 1.0)]).build(), backend, prec, sphere_test=setting), o, d)
     wrong = int(np.sum((res.prim_id[sure] >= 0) != hit_exp[sure]))
@@ -104,7 +91,7 @@ def case3_huge_sphere(backend, prec, setting):
     az = rng.uniform(0, 2 * np.pi, n)
     d = np.c_[np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), -np.sin(el)].astype(prec)
     o = np.tile(np.array([0, 0, 0.01], prec), (n, 1))
-    _, t_exp, _ = _line_sphere_f64(o, d, c, R)
+    _, t_exp, _ = line_sphere_f64(o, d, c, R)
     res = _isect(_tracer(_one([("sphere", c, R)]).build(), backend, prec, sphere_test=setting), o, d)
     miss = int(np.sum(res.prim_id != 0))
     err = float(np.max(np.abs(res.t / t_exp - 1))) if miss < n else np.inf
