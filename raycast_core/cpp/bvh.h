@@ -95,7 +95,8 @@ struct WideRay {
     const RayPre<Real> &r;
     int near[3], far[3];
 #if RC_BVH_SSE
-    __m128 o4[3], inv4[3], tmin4;
+    __m128 o4[3], inv4[3], tmin4;     // float rays
+    __m128d o2[3], inv2[3], tmin2;    // double rays (two children per register)
 #endif
     explicit WideRay(const RayPre<Real> &ray) : r(ray) {
         for (int i = 0; i < 3; ++i) {
@@ -105,11 +106,15 @@ struct WideRay {
             if constexpr (std::is_same_v<Real, float>) {
                 o4[i] = _mm_set1_ps(ray.o[i]);
                 inv4[i] = _mm_set1_ps(ray.inv_d[i]);
+            } else {
+                o2[i] = _mm_set1_pd(ray.o[i]);
+                inv2[i] = _mm_set1_pd(ray.inv_d[i]);
             }
 #endif
         }
 #if RC_BVH_SSE
         if constexpr (std::is_same_v<Real, float>) tmin4 = _mm_set1_ps(ray.tmin);
+        else tmin2 = _mm_set1_pd(ray.tmin);
 #endif
     }
 };
@@ -142,8 +147,29 @@ inline unsigned bvh4_children(const Bvh4Node &n, const WideRay<Real> &wr, unsign
         }
         _mm_storeu_ps(t_entry, t0);
         return bits & unsigned(_mm_movemask_ps(_mm_cmple_ps(t0, t1)));
+    } else {
+        // double rays: children (0, 1) and (2, 3), float bounds widened exactly to double.
+        const __m128d widen = _mm_set1_pd(1.0 + 2.0 * gamma<double>(3));
+        const __m128d lim = _mm_set1_pd(limit);
+        __m128d t0a = wr.tmin2, t0b = wr.tmin2, t1a = lim, t1b = lim;
+        for (int i = 0; i < 3; ++i) {
+            const __m128 nr = _mm_load_ps(box + wr.near[i]), fr = _mm_load_ps(box + wr.far[i]);
+            const __m128d na = _mm_cvtps_pd(nr), nb = _mm_cvtps_pd(_mm_movehl_ps(nr, nr));
+            const __m128d fa = _mm_cvtps_pd(fr), fb = _mm_cvtps_pd(_mm_movehl_ps(fr, fr));
+            const __m128d o = wr.o2[i], inv = wr.inv2[i];
+            t0a = _mm_max_pd(_mm_mul_pd(_mm_sub_pd(na, o), inv), t0a);
+            t0b = _mm_max_pd(_mm_mul_pd(_mm_sub_pd(nb, o), inv), t0b);
+            t1a = _mm_min_pd(_mm_mul_pd(_mm_mul_pd(_mm_sub_pd(fa, o), inv), widen), t1a);
+            t1b = _mm_min_pd(_mm_mul_pd(_mm_mul_pd(_mm_sub_pd(fb, o), inv), widen), t1b);
+        }
+        _mm_storeu_pd(t_entry, t0a);
+        _mm_storeu_pd(t_entry + 2, t0b);
+        const unsigned hit = unsigned(_mm_movemask_pd(_mm_cmple_pd(t0a, t1a))) |
+                             unsigned(_mm_movemask_pd(_mm_cmple_pd(t0b, t1b))) << 2;
+        return bits & hit;
     }
 #endif
+#if !RC_BVH_SSE
     const RayPre<Real> &ray = wr.r;
     constexpr Real widen = Real(1) + Real(2) * gamma<Real>(3);
     unsigned hit = 0;
@@ -159,6 +185,7 @@ inline unsigned bvh4_children(const Bvh4Node &n, const WideRay<Real> &wr, unsign
         hit |= unsigned(t0 <= t1) << c;
     }
     return bits & hit;
+#endif
 }
 
 template <bool kCheckVis, typename Real, typename Leaf>
