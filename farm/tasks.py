@@ -50,15 +50,22 @@ def command(job, extra):
 
 def run_subprocess(job, extra):
     """-> (exit code, FARM_RESULT dict or {}, output tail)."""
-    env = dict(os.environ, FARM_PARENT_PID=str(os.getpid()))
+    cmd = command(job, extra)
+    return run_command(cmd, job.get("timeout_s"), " ".join(cmd), FARM_PARENT_PID=str(os.getpid()))
+
+
+def run_command(cmd, timeout_s, label, **env_extra):
+    """Runs ``cmd`` in the checkout, with it first on PYTHONPATH and ``env_extra`` in the
+    environment -> (exit code, the last ``FARM_RESULT:`` dict or {}, output tail). Past
+    ``timeout_s`` (None or 0: no limit) raises ``FrameCrash("<label>: timed out after N s")``."""
+    env = dict(os.environ, **env_extra)
     env["PYTHONPATH"] = os.pathsep.join([ROOT] + [p for p in env.get("PYTHONPATH", "").split(
         os.pathsep) if p])
-    cmd = command(job, extra)
     try:
         p = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
-                           timeout=job.get("timeout_s") or None)
+                           timeout=timeout_s or None)
     except subprocess.TimeoutExpired as e:
-        raise FrameCrash(f"timed out after {e.timeout} s: {' '.join(cmd)}")
+        raise FrameCrash(f"{label}: timed out after {e.timeout} s")
     result = {}
     for line in p.stdout.splitlines():
         if line.startswith("FARM_RESULT: "):

@@ -16,8 +16,8 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .render_frame import ROOT, SCENE_FAILURE
-from .tasks import FrameCrash, _worker_name
+from .render_frame import SCENE_FAILURE
+from .tasks import FrameCrash, _worker_name, run_command
 
 
 @dataclass
@@ -34,30 +34,18 @@ class ValidationRun:
 
 
 def validate_task(blend, out, res_scale, aa, backend, python=None, timeout_s=3600):
-    import json
-    import subprocess
     where = _worker_name()
     with tempfile.TemporaryDirectory(prefix="farm-validate-") as tmp:
         result = os.path.join(tmp, "run.pickle")
         cmd = [python or sys.executable, "-m", "farm.validate_scene", blend, "--out", out,
                "--result", result, "--res-scale", str(res_scale), "--aa", str(aa),
                "--backend", backend]
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-            [ROOT] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
-        try:
-            p = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
-                               timeout=timeout_s)
-        except subprocess.TimeoutExpired as e:
-            raise FrameCrash(f"{blend}: timed out after {e.timeout} s")
-        tail = (p.stdout + p.stderr)[-2000:]
-        if p.returncode == SCENE_FAILURE:
-            err = tail
-            for line in p.stdout.splitlines():
-                if line.startswith("FARM_RESULT: "):
-                    err = json.loads(line[13:]).get("error", tail)
-            return {"status": "failed", "blend": blend, "error": err, "worker": where}
-        if p.returncode != 0 or not os.path.exists(result):
-            raise FrameCrash(f"{blend}: exit {p.returncode} on {where}\n{tail}")
+        code, farm_result, tail = run_command(cmd, timeout_s, blend)
+        if code == SCENE_FAILURE:
+            return {"status": "failed", "blend": blend, "error": farm_result.get("error", tail),
+                    "worker": where}
+        if code != 0 or not os.path.exists(result):
+            raise FrameCrash(f"{blend}: exit {code} on {where}\n{tail}")
         with open(result, "rb") as fh:
             run = pickle.load(fh)
     return {"status": "ok", "blend": blend, "run": run, "worker": where}
