@@ -1,4 +1,9 @@
-"""Chooses the tracer implementation: the C++ core (fast) or the NumPy reference (oracle)."""
+"""Chooses the tracer implementation: the C++ core (fast) or the NumPy reference (oracle).
+
+In:  a backend name ('cpp' | 'reference'), or a ``Scene`` and ``RenderSettings`` (``settings.backend``).
+Out: ``tracer_class(name)`` -> the Tracer class; ``make_tracer(scene, settings)`` -> a Tracer
+     (intersect / occluded / shade, docs/core-api.md). An unknown name raises ``ValueError``.
+"""
 from __future__ import annotations
 
 from .scene import Scene

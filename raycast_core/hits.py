@@ -1,4 +1,8 @@
-"""Result structures shared by both backends (structures of arrays, see docs/core-api.md)."""
+"""Result structures shared by both backends (structures of arrays, see docs/core-api.md).
+
+In:  the arrays a tracer returns. Out: ``Hits`` (``Tracer.intersect``) and ``ShadeResult``
+(``Tracer.shade``), NamedTuples; shapes and dtypes are in the field comments.
+"""
 from __future__ import annotations
 
 from typing import NamedTuple

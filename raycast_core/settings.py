@@ -1,5 +1,7 @@
 """Render settings: precision, algorithms, effect overrides, sampling, depth.
 
+In:  keyword values (the allowed names are the tuples below). Out: ``RenderSettings``, frozen;
+``with_(**changes)`` returns a copy. A value outside its allowed set or range raises ``ValueError``.
 Every accuracy choice is a setting so that the benchmarks can show what each one costs.
 """
 from __future__ import annotations
