@@ -6,6 +6,7 @@ Every accuracy choice is a setting so that the benchmarks can show what each one
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 PRECISIONS = ("float32", "float64")
@@ -59,10 +60,10 @@ class RenderSettings:
             raise ValueError(f"samples must be an integer in [1, 65536], got {self.samples!r}")
         if not (isinstance(self.max_depth, int) and 0 <= self.max_depth <= 64):
             raise ValueError(f"max_depth must be an integer in [0, 64], got {self.max_depth!r}")
-        if not (self.filter_width > 0):
-            raise ValueError("filter_width must be > 0")
-        if not (self.fixed_epsilon >= 0):
-            raise ValueError("fixed_epsilon must be >= 0")
+        if not (math.isfinite(self.filter_width) and self.filter_width > 0):
+            raise ValueError(f"filter_width must be finite and > 0, got {self.filter_width!r}")
+        if not (math.isfinite(self.fixed_epsilon) and self.fixed_epsilon >= 0):
+            raise ValueError(f"fixed_epsilon must be finite and >= 0, got {self.fixed_epsilon!r}")
         if not (isinstance(self.threads, int) and self.threads >= 0):
             raise ValueError("threads must be an integer >= 0")
         if not (isinstance(self.tile_size, int) and self.tile_size >= 1):

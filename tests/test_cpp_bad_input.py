@@ -112,8 +112,10 @@ def make_core(arrays, cls=_core.Tracer32):
 
 
 def test_core_accepts_wrapper_arrays(scene):
-    make_core(scene_arrays(scene))
-    make_core(scene_arrays(scene), _core.Tracer64)
+    for cls in (_core.Tracer32, _core.Tracer64):
+        info = make_core(scene_arrays(scene), cls).bvh_info()
+        # every triangle and sphere of the fixture is in the BVH (planes are tested outside it)
+        assert info["primitives"] == scene.num_triangles + scene.num_spheres
 
 
 @pytest.mark.parametrize("key, value, match", [

@@ -344,6 +344,9 @@ def test_offset_strategies(prec):
     eb = off(p, pe, n, w, 0, 0.0).astype(np.float64)
     delta = np.sum(np.abs(n.astype(np.float64)) * pe.astype(np.float64), 1)[:, None]
     moved = (eb - p.astype(np.float64)) * s * n.astype(np.float64)
+    # The offset s*delta*n_i is formed in the tracer precision: one rounding of the product can
+    # shrink it by a relative ulp (<= 2^-23 in float32), so compare with a 0.1 % margin, far above
+    # that rounding and far below the extra outward ulp the strategy then adds.
     assert np.all(moved[n != 0] >= (delta * n.astype(np.float64) ** 2)[n != 0] * 0.999)
     np.testing.assert_array_equal(eb[n == 0], p.astype(np.float64)[n == 0])
     # fixed: exactly p + s eps n (up to the one rounding of the sum).
@@ -352,6 +355,7 @@ def test_offset_strategies(prec):
     # mitsuba: (1 + max|p|) * 1500 eps along s n.
     mi = off(p, pe, n, w, 3, 0.0).astype(np.float64)
     scale = (1 + np.max(np.abs(p.astype(np.float64)), 1, keepdims=True)) * 1500 * EPS[prec]
+    # p + s*scale*n is three roundings (scale, product, sum) in the tracer precision: 4 eps covers them.
     np.testing.assert_allclose(mi, p + s * scale * n, rtol=4 * EPS[prec], atol=0)
     # ulp: component 0.01 < 1/32 uses the float_scale branch; the others move by int(256 n) ulps.
     ul = off(p, pe, n, w, 1, 0.0)

@@ -53,3 +53,11 @@ def test_blackman_harris_shape():
 def test_box_filter_footprint_is_half_open():
     w = filter_weight("box", 1.0, np.array([-0.5, 0.4999, 0.5]), np.zeros(3))
     assert w.tolist() == [1.0, 1.0, 0.0]
+
+
+def test_settings_reject_non_finite_filter_and_epsilon():
+    from raycast_core import RenderSettings
+    for kw in ({"filter_width": float("inf")}, {"fixed_epsilon": float("inf")},
+               {"filter_width": float("nan")}, {"fixed_epsilon": -1.0}):
+        with pytest.raises(ValueError, match="finite"):
+            RenderSettings(**kw)
