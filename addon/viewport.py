@@ -4,17 +4,18 @@ bpy-light on purpose: nothing here imports ``bpy`` or ``gpu``; the functions tak
 Blender passes (depsgraph, RegionView3D matrices) duck-typed, so background-mode tests drive them.
 
 * ``records_from_updates(depsgraph.updates) -> [UpdateRecord]``: what Blender says changed.
-* ``ViewportSession.sync(depsgraph, records)``: re-reads only what changed and keeps the cached
-  object-space arrays of untouched meshes; ``session.log`` (``SyncLog``) says what was re-exported
+* ``ViewportSession.sync(depsgraph, records)``: decides what to re-export and keeps the cached
+  object-space arrays of untouched meshes; all reading goes through addon/export
+  (``export.read_instances``: one plain record per instance, mesh/light/sphere/material data read
+  on demand, the same reader ``export_scene`` uses); ``session.log`` (``SyncLog``) says what was re-exported
   (mesh reads, re-transformed objects, converted materials, lights, world, added/removed).
   ``session.snapshot()`` -> ``Snapshot`` (immutable), ``build_scene(snapshot)`` -> raycast_core
   ``Scene`` (pure NumPy, run on the worker thread; cached per snapshot).
 * ``camera_from_view(view_matrix, window_matrix, is_perspective, w, h)``: a raycast_core camera
   with the rays of the viewport's projection (perspective, orthographic, camera view with zoom
   and offset alike: they are all in ``window_matrix``).
-* ``ProgressiveRender``: a worker thread renders 1/8, 1/2, full resolution, then 4, 16, ... up to
-  the scene's samples; each pass (and partial tiles every 0.1 s) becomes ``latest`` (a ``Frame``).
-  ``start()`` cancels the in-flight render (``should_cancel`` polled between tiles).
+* ``ProgressiveRender`` (``progressive.py``, re-exported here): a worker thread renders 1/8, 1/2,
+  full resolution, then 4, 16, ... up to the scene's samples; each pass becomes ``latest``.
 
 The tracer is rebuilt per pass: the core's ``render()`` owns it and a Scene's arrays (materials
 included) go into the tracer at construction, so there is nothing to update in place. The BVH
@@ -22,21 +23,17 @@ build is 0.5 ms for whitted.blend and 11 ms for suzanne's 16k triangles (C++ cor
 """
 from __future__ import annotations
 
-import dataclasses
 import threading
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from raycast_core import Material, OrthographicCamera, PerspectiveCamera, SceneBuilder
 
-from .export import (GEOMETRY_TYPES, _is_analytic_sphere, _matrix, _visibility, area_light_samples,
-                     render_settings_from_scene, rendered_instances)
-from .export.lights import light_from_object
-from .export.materials import MaterialExporter
-from .export.mesh import read_mesh, sphere_from_object, to_world
+from .export import area_light_samples, read_instances, render_settings_from_scene
+from .export.mesh import to_world
 from .export.world import world_color
+from .progressive import Frame, ProgressiveRender, plan_passes  # noqa: F401  (re-exported)
 
 EMBEDDED_TREES = ("Shader Nodetree",)       # a material's or world's own tree (not a group)
 
@@ -109,11 +106,6 @@ class Snapshot:
     warnings: tuple
 
 
-def _orig_name(idb) -> str:
-    o = getattr(idb, "original", None) or idb
-    return getattr(o, "name_full", o.name)
-
-
 class ViewportSession:
     """Cached export state of one viewport; ``sync`` applies Blender's update records."""
 
@@ -134,21 +126,6 @@ class ViewportSession:
     def serial(self) -> int:
         """Increases with every sync that changed something."""
         return self._serial
-
-    @staticmethod
-    def mesh_key(ob):
-        data = getattr(ob, "data", None)
-        if ob.type == "MESH" and data is not None and not ob.modifiers:
-            return ("mesh", _orig_name(data))
-        return ("object", _orig_name(ob))
-
-    def _material(self, mat, log):
-        name = None if mat is None else mat.name_full
-        if name is not None and name not in self._materials:
-            warnings: list = []
-            self._materials[name] = (MaterialExporter(None, warnings).convert(mat), tuple(warnings))
-            log.materials.add(name)
-        return name
 
     def sync(self, depsgraph, records=(), scene=None) -> SyncLog:
         scene = scene or depsgraph.scene
@@ -185,45 +162,36 @@ class ViewportSession:
             log.world = not full and (world_dirty or wc[0] != self._world[0])
             self._world = (tuple(wc[0]), tuple(wc[1]))
         seen = set()
-        for inst in rendered_instances(depsgraph):
-            ob = inst.object
-            if ob.type != "LIGHT" and ob.type not in GEOMETRY_TYPES:
-                continue
-            oname = _orig_name(ob)
-            if inst.is_instance:
-                parent = _orig_name(inst.parent) if inst.parent else ""
-                key = (parent, oname, tuple(inst.persistent_id))
-                name = f"{parent}/{oname}" if parent else oname
-            else:
-                key, name = ("", oname, ()), oname
-            if key in seen:                              # same persistent id twice: keep both
-                key = key + (len(seen),)
+        for rec in read_instances(depsgraph):
+            key, name, oname, m = rec.key, rec.name, rec.ob_name, rec.matrix
             seen.add(key)
-            m = _matrix(inst.matrix_world)
             old = self._entries.get(key)
             new = old is None
             moved = not new and not np.array_equal(old.matrix, m)
             if new and not full:
                 log.added.add(name)
-            if ob.type == "LIGHT":
-                if new or moved or oname in dirty_obs or _orig_name(ob.data) in dirty_light_data:
-                    light, lw = light_from_object(ob, m, self.version, area_samples)
+            if rec.kind == "light":
+                if new or moved or oname in dirty_obs or rec.data_name in dirty_light_data:
+                    light, lw = rec.read_light(self.version, area_samples)
                     self._entries[key] = _Entry(name, oname, "light", m, light=light,
                                                 warnings=tuple(lw))
                     if not full:
                         log.lights.add(name)
                 continue
-            if not np.all(np.isfinite(m)):
-                raise ValueError(f"object '{name}': its transform contains NaN or Inf")
-            slots = tuple(self._material(s.material, log) for s in ob.material_slots) or (None,)
-            vis, pidx = _visibility(ob), int(ob.pass_index)
+            slots = rec.slots
+            for i, mname in enumerate(slots):
+                if mname is not None and mname not in self._materials:
+                    mat, mw = rec.read_material(i)
+                    self._materials[mname] = (mat, tuple(mw))
+                    log.materials.add(mname)
+            vis, pidx = rec.visibility, rec.pass_index
             same = (old is not None and not moved and old.slots == slots and
                     old.visibility == vis and old.pass_index == pidx)
-            if _is_analytic_sphere(ob):
+            if rec.kind == "sphere":
                 if same and old.kind == "sphere" and oname not in dirty_obs:
                     continue                             # untouched: keep the entry as it is
                 if new or moved or oname in dirty_obs or old.kind != "sphere":
-                    c, r, sw = sphere_from_object(ob, m)
+                    c, r, sw = rec.read_sphere()
                     sphere, warnings = (c, r), ((sw,) if sw else ())
                     if moved:
                         log.transforms.add(name)
@@ -232,13 +200,9 @@ class ViewportSession:
                 self._entries[key] = _Entry(name, oname, "sphere", m, slots=slots, visibility=vis,
                                             pass_index=pidx, sphere=sphere, warnings=warnings)
                 continue
-            mk = self.mesh_key(ob)
+            mk = rec.mesh_key
             if mk not in self._arrays:
-                mesh = ob.to_mesh()
-                try:
-                    self._arrays[mk] = read_mesh(mesh) if mesh is not None else None
-                finally:
-                    ob.to_mesh_clear()
+                self._arrays[mk] = rec.read_mesh()
                 if not full:
                     log.mesh_reads.add(oname)
             arrays = self._arrays[mk]
@@ -348,141 +312,3 @@ def camera_from_view(view_matrix, window_matrix, is_perspective, width, height):
     return OrthographicCamera(world_from_camera=wfc, width=w, height=h, ortho_scale=ex,
                               sensor_fit="HORIZONTAL", shift_x=cx / ex, shift_y=cy / ex,
                               clip_start=float(near), clip_end=float(far))
-
-
-def plan_passes(samples: int) -> list:
-    """[(label, downscale, samples)]: 1/8, 1/2, full, then supersampling 4, 16, ... samples."""
-    out = [("1/8", 8, 1), ("1/2", 2, 1), ("full", 1, 1)]
-    s = 4
-    while s < samples:
-        out.append((f"{s} spp", 1, s))
-        s *= 4
-    if samples > 1:
-        out.append((f"{samples} spp", 1, samples))
-    return out
-
-
-@dataclass(frozen=True)
-class Frame:
-    serial: int              # increases with every published frame
-    generation: int          # one per start(): a new view or scene
-    label: str               # the pass ("1/8", "1/2", "full", "16 spp")
-    image: np.ndarray        # (h, w, 4) float32 linear RGBA, row 0 at the top
-    final: bool              # the last pass, complete
-    partial: bool            # some tiles of this pass still show the previous pass
-    seconds: float           # since start()
-
-
-class ProgressiveRender:
-    """One worker thread at a time; ``latest`` is the newest Frame (or None)."""
-
-    def __init__(self, on_frame=None, publish_interval=0.1):
-        self.on_frame = on_frame
-        self.publish_interval = publish_interval
-        self.latest = None
-        self.error = None
-        self.history: list = []          # (generation, label, seconds) of completed passes
-        self._gen = 0
-        self._serial = 0
-        self._lock = threading.Lock()
-        self._thread = None
-        self.closed = False
-
-    @property
-    def busy(self) -> bool:
-        t = self._thread
-        return t is not None and t.is_alive()
-
-    def start(self, scene_fn, camera, settings) -> int:
-        """Cancels the in-flight render and starts a new one; returns its generation."""
-        with self._lock:
-            self._gen += 1
-            gen = self._gen
-        prev = self._thread
-        t = threading.Thread(target=self._run, args=(gen, prev, scene_fn, camera, settings),
-                             name=f"whitted-viewport-{gen}", daemon=True)
-        self._thread = t
-        t.start()
-        return gen
-
-    def cancel(self):
-        with self._lock:
-            self._gen += 1
-
-    def close(self):
-        self.closed = True
-        self.cancel()
-
-    def wait(self, timeout=None) -> bool:
-        t = self._thread
-        if t is not None:
-            t.join(timeout)
-        return not self.busy
-
-    def _stale(self, gen) -> bool:
-        return self._gen != gen
-
-    def _publish(self, gen, label, image, final, partial, t0):
-        with self._lock:
-            if self._gen != gen:
-                return
-            self._serial += 1
-            self.latest = Frame(self._serial, gen, label, image, final, partial,
-                                time.perf_counter() - t0)
-        if self.on_frame is not None:
-            try:
-                self.on_frame(self.latest)
-            except Exception:
-                pass
-
-    def _run(self, gen, prev, scene_fn, camera, settings):
-        import raycast_core
-        t0 = time.perf_counter()
-        if prev is not None:
-            prev.join()                   # the previous pass stops at its next tile
-        if self._stale(gen):
-            return
-        try:
-            scene = scene_fn()
-            previous = None
-            passes = plan_passes(settings.samples)
-            for k, (label, down, spp) in enumerate(passes):
-                if self._stale(gen):
-                    return
-                w = max(1, camera.width // down)
-                h = max(1, camera.height // down)
-                cam = dataclasses.replace(camera, width=w, height=h)
-                shown = _upscale(previous, h, w)
-                last = [time.perf_counter()]
-
-                def on_tile(frac, rect, partial, shown=shown, last=last, label=label):
-                    x0, y0, x1, y1 = rect
-                    if shown is None:
-                        return
-                    shown[y0:y1, x0:x1] = partial.combined[y0:y1, x0:x1]
-                    now = time.perf_counter()
-                    if now - last[0] > self.publish_interval and frac < 1:
-                        self._publish(gen, label, shown.copy(), False, True, t0)
-                        last[0] = now
-
-                rr = raycast_core.render(scene, cam, settings.with_(samples=spp), on_tile=on_tile,
-                                         should_cancel=lambda: self._stale(gen))
-                if rr.cancelled or self._stale(gen):
-                    return
-                previous = rr.combined
-                final = k == len(passes) - 1
-                self._publish(gen, label, rr.combined, final, False, t0)
-                self.history.append((gen, label, time.perf_counter() - t0))
-        except Exception as e:           # shown in the viewport's stats line
-            self.error = f"{type(e).__name__}: {e}"
-            self._publish(gen, "error", None, True, False, t0)
-
-
-def _upscale(img, h, w):
-    """Nearest-neighbour resize of (H, W, 4) to (h, w, 4); None -> None."""
-    if img is None:
-        return None
-    H, W = img.shape[:2]
-    rows = np.minimum(np.arange(h) * H // h, H - 1)
-    cols = np.minimum(np.arange(w) * W // w, W - 1)
-    return np.ascontiguousarray(img[rows][:, cols])

@@ -1,6 +1,7 @@
 """The one place that reads Blender data: evaluated depsgraph -> raycast_core inputs.
 
-``export_scene(depsgraph, scene=None, camera_override=None) -> ExportResult`` with
+``export_scene(depsgraph, scene=None, camera_override=None, backend_override=None,
+max_area_samples=None) -> ExportResult`` with
 * ``scene``     raycast_core.Scene (triangles, analytic spheres, lights, materials, world)
 * ``camera``    raycast_core camera for the FULL frame (see ``camera.crop_camera`` for borders)
 * ``settings``  raycast_core.RenderSettings from ``scene.whitted`` and ``scene.render``
@@ -10,7 +11,9 @@
 Raises ``ExportError`` (a clear, user-facing message) for scenes we cannot render: no camera,
 nothing renderable, NaN geometry, invalid camera. Objects come from
 ``depsgraph.object_instances`` (so collection instances, particles and geometry-nodes instances
-are included); the same mesh is read once (``mesh.MeshCache``).
+are included), read per instance by ``instances.read_instances`` (which the viewport's
+incremental sync uses too); the same mesh is read once (``mesh.MeshCache``).
+``max_area_samples`` caps the area lights' shadow samples per axis (previews use 2).
 """
 from __future__ import annotations
 
@@ -19,18 +22,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from raycast_core import (RenderSettings, SceneBuilder, SceneError, VIS_CAMERA, VIS_REFLECTION,
-                          VIS_SHADOW, VIS_TRANSMISSION)
+from raycast_core import RenderSettings, SceneBuilder, SceneError
 from raycast_core.camera import CameraError
 
 from .camera import _matrix, camera_from_object, resolution, crop_camera, border_pixels  # noqa: F401
-from .lights import light_from_object
+from .instances import (GEOMETRY_TYPES, SPHERE_PROP, InstanceRecord, read_instances,  # noqa: F401
+                        rendered_instances)
 from .materials import MaterialExporter
-from .mesh import MeshCache, sphere_from_object, to_world
+from .mesh import MeshCache, to_world
 from .world import world_color
-
-GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "META", "FONT", "CURVES", "POINTCLOUD"}
-SPHERE_PROP = ("whitted_analytic_sphere", "Render as analytic sphere")
 
 
 class ExportError(RuntimeError):
@@ -63,41 +63,15 @@ def render_settings_from_scene(scene, backend_override=None) -> RenderSettings:
     return RenderSettings(**kw)
 
 
-def _visibility(ob) -> int:
-    """Per-object ray visibility (Object.visible_* in 3.0+) -> raycast_core VIS_* bits."""
-    vis = 0
-    for attr, bit in (("visible_camera", VIS_CAMERA), ("visible_shadow", VIS_SHADOW),
-                      ("visible_glossy", VIS_REFLECTION), ("visible_transmission", VIS_TRANSMISSION)):
-        if getattr(ob, attr, True):
-            vis |= bit
-    return vis
+def area_light_samples(scene, max_area_samples=None) -> int:
+    """Samples per axis of area lights (``scene.whitted.area_samples``; 4 without our props),
+    at most ``max_area_samples`` when given (previews)."""
+    n = int(getattr(getattr(scene, "whitted", None), "area_samples", 4))
+    return n if max_area_samples is None else min(n, int(max_area_samples))
 
 
-def _is_analytic_sphere(ob) -> bool:
-    orig = getattr(ob, "original", ob)
-    props = getattr(orig, "whitted", None)
-    if props is not None and getattr(props, "analytic_sphere", False):
-        return True
-    return any(bool(orig.get(k, False)) for k in SPHERE_PROP)
-
-
-def area_light_samples(scene) -> int:
-    """Samples per axis of area lights (``scene.whitted.area_samples``; 4 without our props)."""
-    return int(getattr(getattr(scene, "whitted", None), "area_samples", 4))
-
-
-def rendered_instances(depsgraph):
-    """The entries of ``depsgraph.object_instances`` a render shows: instances, and objects that
-    show themselves and are not hidden from render (each valid until the next one is yielded)."""
-    for inst in depsgraph.object_instances:
-        if not inst.is_instance and not inst.show_self:
-            continue
-        if getattr(inst.object.original, "hide_render", False) and not inst.is_instance:
-            continue
-        yield inst
-
-
-def export_scene(depsgraph, scene=None, camera_override=None, backend_override=None):
+def export_scene(depsgraph, scene=None, camera_override=None, backend_override=None,
+                 max_area_samples=None):
     t0 = time.perf_counter()
     scene = scene or depsgraph.scene
     warnings: list[str] = []
@@ -106,7 +80,7 @@ def export_scene(depsgraph, scene=None, camera_override=None, backend_override=N
         settings = render_settings_from_scene(scene, backend_override)
     except ValueError as e:
         raise ExportError(f"invalid render settings: {e}") from e
-    area_samples = area_light_samples(scene)
+    area_samples = area_light_samples(scene, max_area_samples)
 
     cam_obj = camera_override or scene.camera
     if cam_obj is None:
@@ -126,39 +100,30 @@ def export_scene(depsgraph, scene=None, camera_override=None, backend_override=N
     builder.set_world(wc)
     n_inst = n_obj = n_spheres = n_lights = 0
     try:
-        for inst in rendered_instances(depsgraph):
-            ob = inst.object
-            if ob.type == "LIGHT":
-                light, lw = light_from_object(ob, _matrix(inst.matrix_world), version,
-                                              area_samples)
+        for rec in read_instances(depsgraph):
+            if rec.kind == "light":
+                light, lw = rec.read_light(version, area_samples)
                 warnings += lw
                 builder.add_light(light)
                 n_lights += 1
                 continue
-            if ob.type not in GEOMETRY_TYPES:
-                continue
-            m = _matrix(inst.matrix_world)
-            name = f"{inst.parent.name}/{ob.name}" if inst.is_instance and inst.parent else ob.name
-            if not np.all(np.isfinite(m)):
-                raise ExportError(f"object '{name}': its transform contains NaN or Inf")
-            slots = [s.material for s in ob.material_slots] or [None]
-            slot_ids = np.array([mats.index(mt) for mt in slots], np.int32)
-            oid = builder.add_object(name, _visibility(ob), int(ob.pass_index))
-            n_inst += int(inst.is_instance)
+            slot_ids = np.array([mats.index(mt) for mt in rec.slot_materials()], np.int32)
+            oid = builder.add_object(rec.name, rec.visibility, rec.pass_index)
+            n_inst += int(rec.is_instance)
             n_obj += 1
-            if _is_analytic_sphere(ob):
-                c, r, sw = sphere_from_object(ob, m)
+            if rec.kind == "sphere":
+                c, r, sw = rec.read_sphere()
                 if sw:
                     warnings.append(sw)
-                builder.add_sphere(c, r, int(slot_ids[0]), oid, name=name)
+                builder.add_sphere(c, r, int(slot_ids[0]), oid, name=rec.name)
                 n_spheres += 1
                 continue
-            arrays = cache.get(ob)
+            arrays = rec.read_mesh(cache)
             if arrays is None or len(arrays.triangles) == 0:
                 continue
-            pos, tris, cn = to_world(arrays, m)
+            pos, tris, cn = to_world(arrays, rec.matrix)
             mat = slot_ids[np.clip(arrays.slot, 0, len(slot_ids) - 1)]
-            builder.add_mesh(pos, tris, mat, oid, corner_normals=cn, name=name)
+            builder.add_mesh(pos, tris, mat, oid, corner_normals=cn, name=rec.name)
         t1 = time.perf_counter()
         built = builder.build()
     except SceneError as e:

@@ -60,6 +60,15 @@ def read_mesh(mesh) -> MeshArrays:
     return MeshArrays(positions, tris, slot, corner, smooth)
 
 
+def read_object_mesh(ob) -> MeshArrays | None:
+    """An evaluated object's mesh (``to_mesh()``: meshes, curves, text, metaballs) -> arrays."""
+    mesh = ob.to_mesh()
+    try:
+        return read_mesh(mesh) if mesh is not None else None
+    finally:
+        ob.to_mesh_clear()
+
+
 def to_world(arrays: MeshArrays, matrix: np.ndarray):
     """(positions (V,3) f64, triangles (T,3) i32, corner_normals (T,3,3) or None) in world space."""
     m3 = matrix[:3, :3]
@@ -107,11 +116,7 @@ class MeshCache:
             self.hits += 1
             return self._cache[k]
         t0 = time.perf_counter()
-        mesh = ob.to_mesh()
-        try:
-            arrays = read_mesh(mesh) if mesh is not None else None
-        finally:
-            ob.to_mesh_clear()
+        arrays = read_object_mesh(ob)
         self.read_seconds += time.perf_counter() - t0
         self.reads += 1
         self._cache[k] = arrays
