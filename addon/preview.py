@@ -5,16 +5,14 @@ Input: the engine (``is_preview`` True) and the preview depsgraph. Output: the C
 the preview result. Differences from a final render: no render border, no data passes, no report
 or ``scene["whitted_last_render"]`` marker (previews run in their own scene, often many per
 second); 4 samples (1 on the NumPy reference, which is slow), depth <= 6, area lights 2 x 2
-shadow samples (their total power does not depend on the sample count). The class
-attribute ``last_preview`` (dict) and a ``WHITTED_RAYCASTER_PREVIEW:`` stdout line record each
+shadow samples (``export_scene(max_area_samples=2)``; their total power does not depend on the
+sample count). The class attribute ``last_preview`` (dict) and a ``WHITTED_RAYCASTER_PREVIEW:`` stdout line record each
 preview for tests.
 """
 from __future__ import annotations
 
 import json
 import time
-
-import numpy as np
 
 PREVIEW_SAMPLES = 4
 PREVIEW_DEPTH = 6
@@ -38,10 +36,8 @@ def render_preview(engine, depsgraph):
     result = None
     try:
         ex = export_scene(depsgraph, scene, camera_override=engine.camera_override,
-                          backend_override=backend)
+                          backend_override=backend, max_area_samples=PREVIEW_AREA_SAMPLES)
         settings = preview_settings(ex.settings)
-        samples = ex.scene.lights.samples
-        samples[:] = np.minimum(samples, PREVIEW_AREA_SAMPLES)     # in place: same Scene
         cam = ex.camera
         result = engine.begin_result(0, 0, cam.width, cam.height)
         rr = raycast_core.render(ex.scene, cam, settings, should_cancel=engine.test_break)
