@@ -2,9 +2,69 @@
 
 Inputs: none. Outputs: the PropertyGroups, read by ``export.render_settings_from_scene`` (which
 turns them into a ``raycast_core.RenderSettings``) and drawn by ``ui.py``.
+
+``scene.whitted.preset`` is the quality preset (``raycast_core.presets``: draft / final /
+reference, each with its measured cost in the tooltip). It is not stored: reading it names the
+preset whose quality settings (``PRESET_FIELDS``) equal the current ones, else CUSTOM; setting it
+writes that preset's values. Machine settings (threads, tile size, backend) and Blender's own
+(film transparency, filter size) are left alone.
 """
+import math
+
 import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty)
+from raycast_core.presets import PRESETS
+
+# RenderSettings fields a preset sets (the quality ones; the rest stay the user's)
+PRESET_FIELDS = ("samples", "pixel_filter", "max_depth", "precision", "triangle_test",
+                 "sphere_test", "offset", "fixed_epsilon", "shadows", "reflection", "refraction",
+                 "supersampling")
+_PRESET_NAMES = tuple(PRESETS)                   # draft, final, reference: enum values 1, 2, 3
+
+
+def preset_cost(name: str) -> str:
+    """The measured cost of a preset, as shown in the panel."""
+    p = PRESETS[name]
+    return (f"{p.measured_ms:,.1f} ms, RMSE {p.measured_rmse:.2g} "
+            "(Whitted scene 160x120, 1 thread)")
+
+
+_PRESET_ITEMS = [("CUSTOM", "Custom", "The settings differ from every preset", 0)] + [
+    (n, n.capitalize(), f"{PRESETS[n].description}. Measured: {preset_cost(n)}", k + 1)
+    for k, n in enumerate(_PRESET_NAMES)]
+
+
+def _matches(props, settings) -> bool:
+    for f in PRESET_FIELDS:
+        a, b = getattr(props, f), getattr(settings, f)
+        if isinstance(b, float):
+            if not math.isclose(a, b, rel_tol=1e-6):     # FloatProperty stores float32
+                return False
+        elif a != b:
+            return False
+    return True
+
+
+def current_preset(props) -> str:
+    """The preset whose quality settings are the current ones, else 'CUSTOM'."""
+    return next((n for n in _PRESET_NAMES if _matches(props, PRESETS[n].settings)), "CUSTOM")
+
+
+def apply_preset(props, name: str):
+    """Writes preset ``name``'s quality settings into ``props`` (a WhittedSceneSettings)."""
+    settings = PRESETS[name].settings
+    for f in PRESET_FIELDS:
+        setattr(props, f, getattr(settings, f))
+
+
+def _get_preset(self) -> int:
+    name = current_preset(self)
+    return 0 if name == "CUSTOM" else _PRESET_NAMES.index(name) + 1
+
+
+def _set_preset(self, value: int):
+    if value > 0:
+        apply_preset(self, _PRESET_NAMES[value - 1])
 
 _OVERRIDE_ITEMS = [("AUTO", "Auto", "Trace the effect when the scene calls for it"),
                    ("ON", "On", "Always trace the effect"),
@@ -12,6 +72,9 @@ _OVERRIDE_ITEMS = [("AUTO", "Auto", "Trace the effect when the scene calls for i
 
 
 class WhittedSceneSettings(bpy.types.PropertyGroup):
+    preset: EnumProperty(name="Preset", items=_PRESET_ITEMS, get=_get_preset, set=_set_preset,
+                         description="Quality preset (measured time and image error on the "
+                                     "benchmark scene); Custom when settings were changed")
     samples: IntProperty(name="Samples", description="Samples per pixel (1 = exactly the pixel "
                          "centre; more are stratified)", default=1, min=1, max=4096)
     pixel_filter: EnumProperty(name="Pixel Filter", default="box", items=[

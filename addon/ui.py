@@ -1,10 +1,13 @@
 """Panels: our settings (Render and Object properties) and our id in the built-in panels.
 
 Inputs: ``scene.whitted``, ``object.whitted``, ``view_layer`` pass flags. Outputs: UI only.
+The render panel starts with the quality preset and, for a preset, its measured cost.
 Built-in panels get ``WHITTED_RAYCASTER`` added to their ``COMPAT_ENGINES`` (output, dimensions,
 camera, light, material, world); names missing in a Blender version are skipped.
 """
 import bpy
+
+from .properties import current_preset, preset_cost
 
 ENGINE = "WHITTED_RAYCASTER"
 
@@ -48,6 +51,11 @@ class RENDER_PT_whitted_sampling(_WhittedPanel, bpy.types.Panel):
         p = context.scene.whitted
         lay = self.layout
         lay.use_property_split = True
+        col = lay.column()
+        col.prop(p, "preset")
+        name = current_preset(p)
+        if name != "CUSTOM":
+            col.label(text=f"Measured: {preset_cost(name)}")
         col = lay.column()
         col.prop(p, "samples")
         col.prop(p, "pixel_filter")
