@@ -179,7 +179,7 @@ struct Builder {
             best_axis >= 0 ? 1.0 + (parent_area > 0 ? best_cost / parent_area : double(count)) : 0.0;
         uint32_t mid;
         if (best_axis >= 0) {
-            if (count <= uint32_t(kMaxLeafSize) && double(count) <= split_cost)
+            if (count <= uint32_t(kMaxLeafSize) && kLeafCost * double(count) <= split_cost)
                 return make_leaf(out, ni, begin, end, box);
             const int axis = best_axis, split = best_bin;
             auto it = std::partition(order.begin() + begin, order.begin() + end, [&](uint32_t p) {

@@ -14,8 +14,8 @@
 //
 // Build (bvh.cpp): top-down binned SAH (Wald 2007; pbrt-v4 BVHAggregate::buildRecursive), 16
 // centroid bins on each axis (one pass bins all three axes), cost = 1 (traversal) + sum_i A_i/A N_i;
-// a node becomes a leaf when that is no cheaper and it has <= kMaxLeafSize primitives. Depth is
-// capped (median splits past kSahDepth) so the traversal stacks cannot overflow. Parallel: the
+// a node becomes a leaf when kLeafCost * N is no more than that and it has <= kMaxLeafSize
+// primitives. Depth is capped (median splits past kSahDepth) so the traversal stacks cannot overflow. Parallel: the
 // subtrees below the first kParDepth levels (of >= kParMin primitives) are built as separate
 // tasks into their own node arrays and merged in a fixed order, so the result is the same node
 // array whatever the thread count (tasks only run on threads when threads > 1).
@@ -24,7 +24,7 @@
 // rid of packets") replaces each binary interior node by up to 4 of its descendants, opening the
 // child with the largest surface area first. Per child c: box lo[axis][c], hi[axis][c] (SoA so that
 // one SSE register holds one bound of 4 boxes), ref (interior child: index of its Bvh4Node; leaf:
-// first slot), count (0 = interior) and vis (0 = empty child slot, never entered). The wide boxes
+// first slot; the tracer renumbers leaf slots, see tracer.h), count (0 = interior) and vis (0 = empty child slot, never entered). The wide boxes
 // are exactly the binary nodes' boxes, and the slab test of one box is the same IEEE arithmetic
 // in the scalar and the SSE form (bbox.h), so the set of leaves a ray reaches can only grow
 // (intermediate boxes are skipped), never lose one: results (closest hit with the smallest-id tie
@@ -70,6 +70,11 @@ struct alignas(64) Bvh4Node {
 static_assert(sizeof(Bvh4Node) == 128, "wide BVH nodes must stay 128 bytes");
 
 constexpr int kMaxLeafSize = 8;
+// Leaf cost per primitive in SAH units (one node traversal = 1) when deciding leaf vs split. The
+// float32 watertight tracer tests 4 triangles at once (tracer.h, TriPack4), so a primitive costs
+// about half a traversal step there; measured at 100k triangles (vs 1.0): incoherent rays +25 %,
+// coherent +3 to 6 %. The tree shape never changes results (closest hit with the id tie rule).
+constexpr double kLeafCost = 0.5;
 constexpr int kSahBins = 16;
 constexpr int kSahDepth = 48;
 constexpr int kStackSize = 128;

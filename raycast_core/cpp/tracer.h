@@ -4,6 +4,10 @@
 // Global primitive ids are [triangles | spheres | planes] (raycast_core/scene.py). Triangles and
 // spheres live in the BVH (bvh.h); planes are tested one by one after it. Slot data (primitive
 // data in BVH leaf order, 9 Reals per slot): triangle p0, p1, p2; sphere c, r (rest unused).
+// Every leaf starts at a slot that is a multiple of 4 (padding slots between leaves), so the
+// float32 tracer also keeps slots [4p, 4p + 4) as one SoA packet (TriPack4) and its watertight
+// closest/any-hit queries test 4 triangles per SSE pass when every primitive is visible to the
+// query (bvh_.uniform_vis & mask); results are the scalar test's (see test_pack).
 //
 // Closest hit: the smallest t with tmin < t < tmax over all primitives visible to the query mask
 // (object_visibility & mask != 0); equal t are broken by the smallest prim_id, so the answer does
@@ -116,12 +120,27 @@ public:
             ids.push_back(int32_t(T_ + i));
         }
         bvh_ = build_bvh(boxes, bvis, resolve_threads(opt.threads));
-        const size_t nslot = bvh_.order.size();
+        // Slot renumbering: every leaf starts at a multiple of 4 (its last group padded with empty
+        // slots), so slots [4p, 4p + 4) are triangle packet p (TriPack4) and a leaf's packets are
+        // first / 4 .. (first + count + 3) / 4 with no lookup. Only the leaf refs of the wide nodes
+        // change; bvh_.order (build order) is kept as built.
+        std::vector<uint32_t> old_slot;  // per new slot: build slot, or UINT32_MAX (padding)
+        old_slot.reserve(bvh_.order.size() + bvh_.order.size() / 2 + 4);
+        for (Bvh4Node &n : bvh_.wide)
+            for (int c = 0; c < 4; ++c) {
+                if (!n.count[c]) continue;
+                const uint32_t old = n.ref[c];
+                n.ref[c] = uint32_t(old_slot.size());
+                for (uint32_t j = 0; j < n.count[c]; ++j) old_slot.push_back(old + j);
+                while (old_slot.size() % 4) old_slot.push_back(UINT32_MAX);
+            }
+        const size_t nslot = old_slot.size();
         slot_geom_.assign(9 * nslot, Real(0));
-        slot_id_.resize(nslot);
-        slot_vis_.resize(nslot);
+        slot_id_.assign(nslot, -1);
+        slot_vis_.assign(nslot, 0);
         for (size_t s2 = 0; s2 < nslot; ++s2) {
-            const int32_t id = ids[bvh_.order[s2]];
+            if (old_slot[s2] == UINT32_MAX) continue;
+            const int32_t id = ids[bvh_.order[old_slot[s2]]];
             slot_id_[s2] = id;
             slot_vis_[s2] = vis_[id];
             Real *g = &slot_geom_[9 * s2];
@@ -135,6 +154,19 @@ public:
                 g[0] = sc_[3 * k]; g[1] = sc_[3 * k + 1]; g[2] = sc_[3 * k + 2]; g[3] = sr_[k];
             }
         }
+#if RC_BVH_SSE
+        if constexpr (std::is_same_v<Real, float>) {
+            packs_.resize(nslot / 4);
+            for (size_t s2 = 0; s2 < nslot; ++s2) {
+                TriPack4 &pk = packs_[s2 / 4];
+                const int l = int(s2 % 4);
+                const bool tri = slot_id_[s2] >= 0 && size_t(slot_id_[s2]) < T_;
+                pk.id[l] = tri ? slot_id_[s2] : -1;
+                // Spheres and padding: NaN vertices, whose t is NaN and never inside (tmin, limit).
+                for (int i = 0; i < 9; ++i) pk.v[i][l] = tri ? slot_geom_[9 * s2 + size_t(i)] : std::numeric_limits<float>::quiet_NaN();
+            }
+        }
+#endif
     }
 
     const TracerOptions &options() const { return opt_; }
@@ -199,6 +231,77 @@ private:
         return intersect_sphere(opt_.sphere_test, r.o, r.d, load3<Real>(g), g[3], r.tmin, limit, h.t);
     }
 
+#if RC_BVH_SSE
+    // Watertight test of the 4 triangles of packet pk (float32), the scalar test's arithmetic lane
+    // by lane: the same float operations in the same order (no contraction), the edge functions as
+    // differences of exact double products rounded once to float (two lanes per register). A lane
+    // whose vertices are all conservatively in front of the origin (the scalar test's fast
+    // acceptance) is decided here; a lane that passes every test before it but not that one goes
+    // to the scalar test (whose delta_t bound then decides), so every lane's hit/miss, t and
+    // barycentrics are the scalar test's. hit(t, id, b0, b1, b2) returns true to stop.
+    struct PackRay {
+        __m128 ox, oy, oz, Sx, Sy, Sz, tmin;
+        int kx, ky, kz;
+        explicit PackRay(const WatertightRay<float> &w, float tmin_)
+            : ox(_mm_set1_ps(w.ox)), oy(_mm_set1_ps(w.oy)), oz(_mm_set1_ps(w.oz)), Sx(_mm_set1_ps(w.Sx)),
+              Sy(_mm_set1_ps(w.Sy)), Sz(_mm_set1_ps(w.Sz)), tmin(_mm_set1_ps(tmin_)), kx(w.kx), ky(w.ky), kz(w.kz) {}
+    };
+    static inline __m128 edge4(__m128 a, __m128 b, __m128 c, __m128 d) {
+        const __m128d lo = _mm_sub_pd(_mm_mul_pd(_mm_cvtps_pd(a), _mm_cvtps_pd(b)), _mm_mul_pd(_mm_cvtps_pd(c), _mm_cvtps_pd(d)));
+        const __m128d hi = _mm_sub_pd(_mm_mul_pd(_mm_cvtps_pd(_mm_movehl_ps(a, a)), _mm_cvtps_pd(_mm_movehl_ps(b, b))),
+                                      _mm_mul_pd(_mm_cvtps_pd(_mm_movehl_ps(c, c)), _mm_cvtps_pd(_mm_movehl_ps(d, d))));
+        return _mm_movelh_ps(_mm_cvtpd_ps(lo), _mm_cvtpd_ps(hi));
+    }
+    template <typename Hit>
+    bool test_pack(size_t p, const PackRay &pr, const WatertightRay<float> &wr, float tmin, float limit, Hit &&hit) const {
+        const TriPack4 &pk = packs_[p];
+        const __m128 az = _mm_sub_ps(_mm_load_ps(pk.v[pr.kz]), pr.oz);
+        const __m128 bz = _mm_sub_ps(_mm_load_ps(pk.v[3 + pr.kz]), pr.oz);
+        const __m128 cz = _mm_sub_ps(_mm_load_ps(pk.v[6 + pr.kz]), pr.oz);
+        const __m128 ax = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[pr.kx]), pr.ox), _mm_mul_ps(pr.Sx, az));
+        const __m128 ay = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[pr.ky]), pr.oy), _mm_mul_ps(pr.Sy, az));
+        const __m128 bx = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[3 + pr.kx]), pr.ox), _mm_mul_ps(pr.Sx, bz));
+        const __m128 by = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[3 + pr.ky]), pr.oy), _mm_mul_ps(pr.Sy, bz));
+        const __m128 cx = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[6 + pr.kx]), pr.ox), _mm_mul_ps(pr.Sx, cz));
+        const __m128 cy = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[6 + pr.ky]), pr.oy), _mm_mul_ps(pr.Sy, cz));
+        const __m128 e0 = edge4(bx, cy, by, cx), e1 = edge4(cx, ay, cy, ax), e2 = edge4(ax, by, ay, bx);
+        const __m128 zero = _mm_setzero_ps();
+        const __m128 neg = _mm_or_ps(_mm_or_ps(_mm_cmplt_ps(e0, zero), _mm_cmplt_ps(e1, zero)), _mm_cmplt_ps(e2, zero));
+        const __m128 pos = _mm_or_ps(_mm_or_ps(_mm_cmpgt_ps(e0, zero), _mm_cmpgt_ps(e1, zero)), _mm_cmpgt_ps(e2, zero));
+        const __m128 det = _mm_add_ps(_mm_add_ps(e0, e1), e2);
+        unsigned ok = unsigned(_mm_movemask_ps(_mm_andnot_ps(_mm_and_ps(neg, pos), _mm_cmpneq_ps(det, zero))));
+        if (!ok) return false;
+        const __m128 z0 = _mm_mul_ps(az, pr.Sz), z1 = _mm_mul_ps(bz, pr.Sz), z2 = _mm_mul_ps(cz, pr.Sz);
+        const __m128 ts = _mm_add_ps(_mm_add_ps(_mm_mul_ps(e0, z0), _mm_mul_ps(e1, z1)), _mm_mul_ps(e2, z2));
+        const __m128 inv = _mm_div_ps(_mm_set1_ps(1.0f), det);
+        const __m128 t = _mm_mul_ps(ts, inv);
+        ok &= unsigned(_mm_movemask_ps(_mm_and_ps(_mm_cmpgt_ps(t, pr.tmin), _mm_cmplt_ps(t, _mm_set1_ps(limit)))));
+        if (!ok) return false;
+        const __m128 absmask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
+        const __m128 max_zt = _mm_max_ps(_mm_and_ps(z0, absmask), _mm_max_ps(_mm_and_ps(z1, absmask), _mm_and_ps(z2, absmask)));
+        const __m128 delta_z = _mm_mul_ps(_mm_set1_ps(gamma<float>(3)), max_zt);
+        const unsigned fast = unsigned(_mm_movemask_ps(_mm_cmpgt_ps(_mm_min_ps(_mm_min_ps(z0, z1), z2), delta_z)));
+        alignas(16) float tt[4], b0[4], b1[4], b2[4];
+        _mm_store_ps(tt, t);
+        _mm_store_ps(b0, _mm_mul_ps(e0, inv));
+        _mm_store_ps(b1, _mm_mul_ps(e1, inv));
+        _mm_store_ps(b2, _mm_mul_ps(e2, inv));
+        while (ok) {
+            const int l = __builtin_ctz(ok);
+            ok &= ok - 1;
+            if (fast >> l & 1) {
+                if (hit(tt[l], pk.id[l], b0[l], b1[l], b2[l])) return true;
+            } else {
+                TriHit<float> h;
+                if (intersect_triangle_watertight(wr, &slot_geom_[9 * (4 * p + size_t(l))], tmin, limit, h) &&
+                    hit(h.t, pk.id[l], h.b0, h.b1, h.b2))
+                    return true;
+            }
+        }
+        return false;
+    }
+#endif
+
     template <TriangleTest TT>
     HitRecord<Real> closest(const Ray<Real> &ray, unsigned mask) const {
         HitRecord<Real> best;
@@ -212,6 +315,27 @@ private:
                 limit = next_float_up(t);
             }
         };
+#if RC_BVH_SSE
+        // float32 watertight, every primitive visible: 4 triangles per test (same results; the
+        // order in which hits are offered does not matter, accept keeps the smallest (t, id)).
+        if constexpr (std::is_same_v<Real, float> && TT == TriangleTest::watertight) {
+            if (bvh_.uniform_vis & mask) {
+                const PackRay pr(wr, r.tmin);
+                auto hit = [&](float t, int32_t id, float b0, float b1, float b2) {
+                    accept(t, id, b0, b1, b2);
+                    return false;
+                };
+                bvh_traverse(bvh_, r, mask, limit, [&](uint32_t first, unsigned count) {
+                    for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
+                        test_pack(p, pr, wr, r.tmin, limit, hit);
+                    if (S_) spheres_in_leaf(first, count, r, limit, [&](Real t, int32_t id) { accept(t, id, 0, 0, 0); return false; });
+                    return false;
+                });
+                planes_closest(ray, mask, limit, accept);
+                return best;
+            }
+        }
+#endif
         bvh_traverse(bvh_, r, mask, limit, [&](uint32_t first, unsigned count) {
             for (size_t s = first; s < size_t(first) + count; ++s) {
                 if (!(slot_vis_[s] & mask)) continue;
@@ -220,6 +344,12 @@ private:
             }
             return false;
         });
+        planes_closest(ray, mask, limit, accept);
+        return best;
+    }
+
+    template <typename Accept>
+    void planes_closest(const Ray<Real> &ray, unsigned mask, Real &limit, Accept &accept) const {
         for (size_t k = 0; k < P_; ++k) {
             const size_t id = T_ + S_ + k;
             if (!(vis_[id] & mask)) continue;
@@ -227,7 +357,19 @@ private:
             if (intersect_plane(ray.o, ray.d, load3<Real>(&pn_[3 * k]), pD_[k], ray.tmin, limit, t))
                 accept(t, int32_t(id), 0, 0, 0);
         }
-        return best;
+    }
+
+    // The sphere slots of a leaf (all visible: the uniform-visibility path); hit(t, id) -> stop.
+    template <typename Hit>
+    bool spheres_in_leaf(uint32_t first, unsigned count, const RayPre<Real> &r, const Real &limit, Hit &&hit) const {
+        for (size_t s = first; s < size_t(first) + count; ++s) {
+            if (size_t(slot_id_[s]) < T_) continue;
+            const Real *g = &slot_geom_[9 * s];
+            Real t;
+            if (intersect_sphere(opt_.sphere_test, r.o, r.d, load3<Real>(g), g[3], r.tmin, limit, t) && hit(t, slot_id_[s]))
+                return true;
+        }
+        return false;
     }
 
     template <TriangleTest TT>
@@ -242,6 +384,19 @@ private:
         }
         const WatertightRay<Real> wr(ray.o, ray.d);
         const Real limit = ray.tmax;
+#if RC_BVH_SSE
+        if constexpr (std::is_same_v<Real, float> && TT == TriangleTest::watertight) {
+            if (bvh_.uniform_vis & mask) {
+                const PackRay pr(wr, r.tmin);
+                auto hit = [](float, int32_t, float, float, float) { return true; };
+                return bvh_traverse(bvh_, r, mask, limit, [&](uint32_t first, unsigned count) {
+                    for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
+                        if (test_pack(p, pr, wr, r.tmin, limit, hit)) return true;
+                    return S_ && spheres_in_leaf(first, count, r, limit, [](Real, int32_t) { return true; });
+                });
+            }
+        }
+#endif
         return bvh_traverse(bvh_, r, mask, limit, [&](uint32_t first, unsigned count) {
             for (size_t s = first; s < size_t(first) + count; ++s) {
                 TriHit<Real> h;
@@ -263,6 +418,14 @@ private:
     std::vector<Real> slot_geom_;
     std::vector<int32_t> slot_id_;
     std::vector<uint8_t> slot_vis_;
+#if RC_BVH_SSE
+    // Slots [4p, 4p + 4) as SoA: v[3 * vertex + axis][lane]; id -1 for a sphere or padding lane.
+    struct alignas(16) TriPack4 {
+        float v[9][4];
+        int32_t id[4];
+    };
+    std::vector<TriPack4> packs_;  // float32 tracers only
+#endif
 };
 
 }  // namespace rc
