@@ -1,7 +1,9 @@
 """Our C++ core vs Embree (embreex, robust mode): BVH build and float32 ray throughput.
 
 Same UV-sphere meshes (1k .. 1M triangles) in both, the same float32 ray batches (common.ray_batches:
-primary, shadow to a point light, reflection, incoherent), 1 and 2 threads, best of N. Hit counts
+primary, shadow to a point light, reflection, incoherent), 1 and 2 threads, best of N. Closest-hit
+batches are timed twice: `intersect` (the full surface record) and `intersect_ids` (t and prim_id
+only, what Embree's run() returns: ids). Hit counts
 are checked to agree (a few grazing rays may differ between two watertight-ish tests; the count of
 differing rays is printed). Embree is driven through embreex's single-ray API (rtcIntersect1 /
 rtcOccluded1 in a Cython loop); embreex holds the GIL in run() (measured: two Python
@@ -140,9 +142,14 @@ def main(argv=None) -> int:
                 if occl:
                     ours_fn = lambda: tracer.occluded(o, d, t0, t1)  # noqa: E731
                     ours_hit = tracer.occluded(o, d, t0, t1)
+                    ids = float("nan")
                 else:
                     ours_fn = lambda: tracer.intersect(o, d, t0, t1)  # noqa: E731
-                    ours_hit = tracer.intersect(o, d, t0, t1).prim_id >= 0
+                    full = tracer.intersect(o, d, t0, t1)
+                    ours_hit = full.prim_id >= 0
+                    t_ids, p_ids = tracer.intersect_ids(o, d, t0, t1)
+                    assert np.array_equal(p_ids, full.prim_id) and np.array_equal(t_ids, full.t)
+                    ids = n / best_time(lambda: tracer.intersect_ids(o, d, t0, t1), reps) / 1e6
                 ours = n / best_time(ours_fn, reps) / 1e6
                 if emb is not None:
                     # embreex returns primID (intersect) or 0 / -1 (occluded): -1 = no hit.
@@ -154,10 +161,13 @@ def main(argv=None) -> int:
                         er = pools[th].rate(o, d, t1, occl, reps)
                 else:
                     er, diff = float("nan"), -1
-                trace_rows.append((T, name, th, n, f"{ours:.2f}", f"{er:.2f}", f"{ours / er:.2f}",
+                ids_s = "-" if occl else f"{ids:.2f}"
+                ids_r = "-" if occl else f"{ids / er:.2f}"
+                trace_rows.append((T, name, th, n, f"{ours:.2f}", ids_s, f"{er:.2f}", f"{ours / er:.2f}", ids_r,
                                    int(ours_hit.sum()), diff))
-                print(f"T={T} {name:>10} threads={th}: ours {ours:.2f} Mrays/s, embree {er:.2f}, "
-                      f"ratio {ours / er:.2f}, hits {int(ours_hit.sum())}, differing {diff}", flush=True)
+                print(f"T={T} {name:>10} threads={th}: ours {ours:.2f} Mrays/s (ids only {ids_s}), embree {er:.2f}, "
+                      f"ratio {ours / er:.2f} (ids only {ids_r}), hits {int(ours_hit.sum())}, differing {diff}",
+                      flush=True)
         for p in pools.values():
             p.close()
     md = ["# Our core vs Embree (embreex, robust)", "", f"machine: {machine()}", "",
@@ -165,8 +175,11 @@ def main(argv=None) -> int:
           markdown_table(["triangles", "threads (ours)", "ours ms", "embree ms", "embree/ours (>1: we are faster)"],
                          build_rows), "",
           "## Trace throughput (float32, best of %d)" % reps, "",
-          markdown_table(["triangles", "rays", "threads", "N", "ours Mrays/s", "embree Mrays/s (N>1: N processes)", "ours/embree",
-                          "hits (ours)", "hit/miss differing"], trace_rows), ""]
+          "ours: `intersect` (full surface record: 9 arrays) or `occluded` (shadow); ids only: "
+          "`intersect_ids` (t and prim_id, bit-identical to `intersect`'s), the closer match to Embree's "
+          "`run()`, which returns only primitive ids.", "",
+          markdown_table(["triangles", "rays", "threads", "N", "ours Mrays/s", "ours ids only", "embree Mrays/s (N>1: N processes)",
+                          "ours/embree", "ids only/embree", "hits (ours)", "hit/miss differing"], trace_rows), ""]
     path = write_out("vs_embree.md", "\n".join(md))
     print(f"wrote {path}")
     return 0

@@ -126,6 +126,15 @@ class CppTracer:
         o, d, t0, t1 = self._rays(origins, directions, tmin, tmax)
         return Hits(*self._core.intersect(o, d, t0, t1, self._mask(mask)))
 
+    def intersect_ids(self, origins, directions, tmin, tmax, mask=VIS_ALL) -> tuple[np.ndarray, np.ndarray]:
+        """Closest hit without the surface record: ``(t, prim_id)``, (N,) each, the same values
+        (bit for bit) as ``intersect(...).t`` / ``.prim_id`` (t = +inf, prim_id = -1 on a miss).
+        For queries that need only the distance or the id (and benchmarks against Embree's
+        ``run()``, which returns only ids); ``intersect`` additionally builds position, error
+        bound, normals, barycentrics, object and material per hit."""
+        o, d, t0, t1 = self._rays(origins, directions, tmin, tmax)
+        return self._core.intersect_ids(o, d, t0, t1, self._mask(mask))
+
     def occluded(self, origins, directions, tmin, tmax, mask=VIS_SHADOW) -> np.ndarray:
         o, d, t0, t1 = self._rays(origins, directions, tmin, tmax)
         return self._core.occluded(o, d, t0, t1, self._mask(mask))

@@ -9,6 +9,9 @@
 //            fixed_epsilon: float, threads: int)
 //   .intersect(o, d, tmin, tmax, mask) -> (t, prim_id, object_id, material, bary, position,
 //                                          position_error, geom_normal, shading_normal)
+//   .intersect_ids(o, d, tmin, tmax, mask) -> (t, prim_id): the same closest hit as intersect
+//                                          (bit-identical t and prim_id), without the surface
+//                                          record (for shadow-type queries and benchmarks)
 //   .occluded(o, d, tmin, tmax, mask) -> (N,) bool
 //   .shade(o, d, tmin, tmax, shadows, shadow_lights, reflection, refraction, max_depth)
 //        -> (radiance, hit, t, position, normal, object_id, material, counts dict)
@@ -323,6 +326,25 @@ public:
                               to_numpy(ng, {n, 3}), to_numpy(ns, {n, 3}));
     }
 
+    nb::tuple intersect_ids(const AnyArray &o, const AnyArray &d, const AnyArray &tmin, const AnyArray &tmax, int mask) {
+        const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
+        const unsigned m = check_mask(mask);
+        const size_t n = r.n;
+        Real *t = alloc<Real>(n, std::numeric_limits<Real>::infinity());
+        int32_t *prim = alloc<int32_t>(n, -1);
+        {
+            nb::gil_scoped_release release;
+            parallel_for(n, threads_, [&](size_t b, size_t e, int) {
+                for (size_t i = b; i < e; ++i) {
+                    const HitRecord<Real> rec = tracer_->intersect(ray_at(r, i), m);
+                    t[i] = rec.t;  // +inf on a miss
+                    prim[i] = rec.prim;
+                }
+            });
+        }
+        return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}));
+    }
+
     nb::ndarray<nb::numpy, bool> occluded(const AnyArray &o, const AnyArray &d, const AnyArray &tmin,
                                           const AnyArray &tmax, int mask) {
         const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
@@ -438,6 +460,8 @@ void bind_tracer(nb::module_ &m, const char *name) {
         .def(nb::init<const nb::dict &, int, int, int, double, int>(), nb::arg("arrays"), nb::arg("triangle_test"),
              nb::arg("sphere_test"), nb::arg("offset"), nb::arg("fixed_epsilon"), nb::arg("threads"))
         .def("intersect", &PyTracer<Real>::intersect, nb::arg("origins"), nb::arg("directions"), nb::arg("tmin"),
+             nb::arg("tmax"), nb::arg("mask"))
+        .def("intersect_ids", &PyTracer<Real>::intersect_ids, nb::arg("origins"), nb::arg("directions"), nb::arg("tmin"),
              nb::arg("tmax"), nb::arg("mask"))
         .def("occluded", &PyTracer<Real>::occluded, nb::arg("origins"), nb::arg("directions"), nb::arg("tmin"),
              nb::arg("tmax"), nb::arg("mask"))
