@@ -1,4 +1,4 @@
-// bvh.cpp - parallel binned SAH build of the binary BVH and its 4-wide collapse (bvh.h).
+// bvh.cpp - parallel binned SAH build of the binary BVH and its 4- or 8-wide collapse (bvh.h).
 #include "bvh.h"
 
 #include <algorithm>
@@ -259,11 +259,13 @@ double half_area(const BBoxF &b) {
     return dx * dy + dy * dz + dz * dx;
 }
 
-// Wide node for binary interior node bi (appended to wide; returns its index).
-uint32_t collapse(const std::vector<BvhNode> &nodes, uint32_t bi, std::vector<Bvh4Node> &wide) {
-    uint32_t kids[4] = {nodes[bi].first, nodes[bi].first + 1, 0, 0};
+// Wide node (W = 4: Bvh4Node, W = 8: Bvh8Node) for binary interior node bi (appended to wide;
+// returns its index).
+template <int W, typename Node>
+uint32_t collapse(const std::vector<BvhNode> &nodes, uint32_t bi, std::vector<Node> &wide) {
+    uint32_t kids[W] = {nodes[bi].first, nodes[bi].first + 1};
     int k = 2;
-    while (k < 4) {  // open the interior child with the largest area
+    while (k < W) {  // open the interior child with the largest area
         int best = -1;
         double best_area = -1;
         for (int c = 0; c < k; ++c)
@@ -280,8 +282,8 @@ uint32_t collapse(const std::vector<BvhNode> &nodes, uint32_t bi, std::vector<Bv
     }
     const uint32_t w = uint32_t(wide.size());
     wide.emplace_back();
-    Bvh4Node tmp{};
-    for (int c = 0; c < 4; ++c) {
+    Node tmp{};
+    for (int c = 0; c < W; ++c) {
         for (int a = 0; a < 3; ++a) {
             tmp.lo[a][c] = std::numeric_limits<float>::infinity();
             tmp.hi[a][c] = -std::numeric_limits<float>::infinity();
@@ -295,15 +297,34 @@ uint32_t collapse(const std::vector<BvhNode> &nodes, uint32_t bi, std::vector<Bv
         }
         tmp.vis[c] = n.vis;
         tmp.count[c] = uint8_t(n.count);
-        tmp.ref[c] = n.count ? n.first : collapse(nodes, kids[c], wide);
+        tmp.ref[c] = n.count ? n.first : collapse<W>(nodes, kids[c], wide);
     }
     wide[w] = tmp;
     return w;
 }
 
+template <int W, typename Node>
+void collapse_root(const std::vector<BvhNode> &nodes, std::vector<Node> &wide) {
+    wide.reserve(nodes.size() / (W / 2) + 1);
+    if (nodes[0].count) {  // a single leaf: a wide root with one child
+        Node r{};
+        for (int c = 0; c < W; ++c)
+            for (int a = 0; a < 3; ++a) {
+                r.lo[a][c] = c ? std::numeric_limits<float>::infinity() : nodes[0].box.lo[a];
+                r.hi[a][c] = c ? -std::numeric_limits<float>::infinity() : nodes[0].box.hi[a];
+            }
+        r.ref[0] = nodes[0].first;
+        r.count[0] = uint8_t(nodes[0].count);
+        r.vis[0] = nodes[0].vis;
+        wide.push_back(r);
+    } else {
+        collapse<W>(nodes, 0, wide);
+    }
+}
+
 }  // namespace
 
-Bvh build_bvh(const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &vis, int threads) {
+Bvh build_bvh(const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &vis, int threads, bool wide8) {
     Bvh out;
     if (boxes.empty()) return out;
     Builder b(boxes, vis);
@@ -319,21 +340,8 @@ Bvh build_bvh(const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &vis, 
     out.uniform_vis = vis[0];
     for (uint8_t v : vis)
         if (v != vis[0]) out.uniform_vis = 0;
-    out.wide.reserve(out.nodes.size() / 2 + 1);
-    if (out.nodes[0].count) {  // a single leaf: a wide root with one child
-        Bvh4Node r{};
-        for (int c = 0; c < 4; ++c)
-            for (int a = 0; a < 3; ++a) {
-                r.lo[a][c] = c ? std::numeric_limits<float>::infinity() : out.nodes[0].box.lo[a];
-                r.hi[a][c] = c ? -std::numeric_limits<float>::infinity() : out.nodes[0].box.hi[a];
-            }
-        r.ref[0] = out.nodes[0].first;
-        r.count[0] = uint8_t(out.nodes[0].count);
-        r.vis[0] = out.nodes[0].vis;
-        out.wide.push_back(r);
-    } else {
-        collapse(out.nodes, 0, out.wide);
-    }
+    if (wide8) collapse_root<8>(out.nodes, out.wide8);
+    else collapse_root<4>(out.nodes, out.wide);
     return out;
 }
 

@@ -30,6 +30,10 @@
 // (intermediate boxes are skipped), never lose one: results (closest hit with the smallest-id tie
 // rule, any hit) are identical to the binary traversal.
 //
+// 8-wide layout (Bvh8Node, 256 bytes): the same collapse with up to 8 children, used instead of
+// the 4-wide one by float32 tracers when the CPU has AVX2 (cpu_has_avx2, checked at run time; the
+// extension itself is built for the x86-64 baseline, only bvh8_traverse is compiled for AVX2).
+//
 // Traversal: an interior node tests its 4 child boxes in [tmin, limit]; the nearest hit child is
 // visited next, the others are pushed far to near with their entry distances; popped entries whose
 // entry distance is beyond the current limit are skipped. `limit` is a reference: the leaf
@@ -69,6 +73,17 @@ struct alignas(64) Bvh4Node {
 };
 static_assert(sizeof(Bvh4Node) == 128, "wide BVH nodes must stay 128 bytes");
 
+// 8-wide node (256 bytes), the same fields for 8 children; used by float32 tracers on CPUs with
+// AVX2 (runtime dispatch, cpu_has_avx2), tested by bvh8_traverse with one AVX register per bound.
+struct alignas(64) Bvh8Node {
+    float lo[3][8], hi[3][8];
+    uint32_t ref[8];
+    uint8_t count[8];
+    uint8_t vis[8];
+    uint32_t pad[4];
+};
+static_assert(sizeof(Bvh8Node) == 256, "8-wide BVH nodes must stay 256 bytes");
+
 constexpr int kMaxLeafSize = 8;
 // Leaf cost per primitive in SAH units (one node traversal = 1) when deciding leaf vs split. The
 // float32 watertight tracer tests 4 triangles at once (tracer.h, TriPack4), so a primitive costs
@@ -79,19 +94,40 @@ constexpr int kSahBins = 16;
 constexpr int kSahDepth = 48;
 constexpr int kStackSize = 128;
 constexpr int kWideStackSize = 3 * 80 + 4;  // depth <= kSahDepth + log2(2^32) (median splits)
+constexpr int kWide8StackSize = 7 * 80 + 8;
 constexpr int kParDepth = 3;                // levels whose subtrees become build tasks
 constexpr uint32_t kParMin = 4096;          // smallest subtree built as a task
 
 struct Bvh {
     std::vector<BvhNode> nodes;
-    std::vector<Bvh4Node> wide;
+    std::vector<Bvh4Node> wide;   // 4-wide collapse (empty when wide8 is used)
+    std::vector<Bvh8Node> wide8;  // 8-wide collapse (build_bvh(..., wide8 = true))
     std::vector<uint32_t> order;
     int depth = 0;
     uint8_t uniform_vis = 0;  // != 0: every primitive has exactly these visibility flags
 };
 
 // boxes: one per primitive (non-empty); vis: its visibility flags; threads: build workers (>= 1).
-Bvh build_bvh(const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &vis, int threads = 1);
+// wide8: collapse to Bvh8Node (wide8) instead of Bvh4Node (wide).
+Bvh build_bvh(const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &vis, int threads = 1, bool wide8 = false);
+
+// True when the CPU running this has AVX2 (checked once). The extension is compiled for the
+// x86-64 baseline; only the functions marked RC_TARGET_AVX2 use AVX instructions.
+#if RC_BVH_SSE && defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
+#define RC_BVH_AVX2 1
+#include <immintrin.h>
+#define RC_TARGET_AVX2 __attribute__((target("avx2")))
+inline bool cpu_has_avx2() {
+    static const bool has = [] {
+        __builtin_cpu_init();
+        return __builtin_cpu_supports("avx2") != 0;
+    }();
+    return has;
+}
+#else
+#define RC_BVH_AVX2 0
+inline bool cpu_has_avx2() { return false; }
+#endif
 
 // Per-ray constants of the child test, hoisted out of the traversal loop: near/far plane offsets
 // (in floats from Bvh4Node::lo) chosen by the direction signs, and (SSE) broadcast o and 1/d.
@@ -254,8 +290,105 @@ inline bool bvh_traverse_wide(const Bvh &bvh, const RayPre<Real> &ray, unsigned 
     }
 }
 
+#if RC_BVH_AVX2
+// The 8-wide traversal (float rays): bvh_traverse_wide's algorithm with 8 children per node; the
+// child test is the 4-wide SSE test's arithmetic on 8 lanes (vmaxps / vminps keep the old bound
+// on NaN as maxps / minps do; the comparison is the ordered <=), so the leaves reached are
+// again a superset of the binary traversal's and results are identical.
+template <bool kCheckVis, typename Leaf>
+RC_TARGET_AVX2 bool bvh8_traverse(const Bvh &bvh, const RayPre<float> &ray, unsigned mask, const float &limit, Leaf &leaf) {
+    const Bvh8Node *N = bvh.wide8.data();
+    struct Entry {
+        uint32_t ref;
+        uint32_t count;
+        float t;
+    };
+    Entry stack[kWide8StackSize];
+    int sp = 0;
+    Entry cur{0, 0, ray.tmin};
+    int near[3], far[3];
+    __m256 o8[3], inv8[3];
+    for (int i = 0; i < 3; ++i) {
+        near[i] = ray.neg[i] ? 24 + 8 * i : 8 * i;
+        far[i] = ray.neg[i] ? 8 * i : 24 + 8 * i;
+        o8[i] = _mm256_set1_ps(ray.o[i]);
+        inv8[i] = _mm256_set1_ps(ray.inv_d[i]);
+    }
+    const __m256 tmin8 = _mm256_set1_ps(ray.tmin);
+    const __m256 widen = _mm256_set1_ps(1.0f + 2.0f * gamma<float>(3));
+    for (;;) {
+        if (cur.count) {
+            if (leaf(cur.ref, unsigned(cur.count))) return true;
+        } else {
+            const Bvh8Node &n = N[cur.ref];
+            unsigned bits = 255;
+            if constexpr (kCheckVis) {
+                bits = 0;
+                for (int c = 0; c < 8; ++c) bits |= unsigned((n.vis[c] & mask) != 0) << c;
+            }
+            const float *box = &n.lo[0][0];
+            __m256 t0 = tmin8, t1 = _mm256_set1_ps(limit);
+            for (int i = 0; i < 3; ++i) {
+                const __m256 tn = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(box + near[i]), o8[i]), inv8[i]);
+                const __m256 tf = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(box + far[i]), o8[i]), inv8[i]), widen);
+                t0 = _mm256_max_ps(tn, t0);
+                t1 = _mm256_min_ps(tf, t1);
+            }
+            alignas(32) float te[8];
+            _mm256_store_ps(te, t0);
+            bits &= unsigned(_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ)));
+            if (bits) {
+                const int c0 = __builtin_ctz(bits);
+                bits &= bits - 1;
+                if (!bits) {
+                    cur = Entry{n.ref[c0], n.count[c0], te[c0]};
+                    continue;
+                }
+                const int c1 = __builtin_ctz(bits);
+                bits &= bits - 1;
+                if (!bits) {
+                    const int a = te[c1] < te[c0] ? c1 : c0, b = a == c0 ? c1 : c0;
+                    stack[sp++] = Entry{n.ref[b], n.count[b], te[b]};
+                    cur = Entry{n.ref[a], n.count[a], te[a]};
+                    continue;
+                }
+                int idx[8] = {c0, c1}, k = 2;
+                if (te[c1] < te[c0]) { idx[0] = c1; idx[1] = c0; }
+                while (bits) {
+                    const int c = __builtin_ctz(bits);
+                    bits &= bits - 1;
+                    int j = k++;
+                    while (j > 0 && te[idx[j - 1]] > te[c]) { idx[j] = idx[j - 1]; --j; }
+                    idx[j] = c;
+                }
+                for (int j = k - 1; j > 0; --j) {
+                    const int c = idx[j];
+                    stack[sp++] = Entry{n.ref[c], n.count[c], te[c]};
+                }
+                cur = Entry{n.ref[idx[0]], n.count[idx[0]], te[idx[0]]};
+                continue;
+            }
+        }
+        for (;;) {
+            if (sp == 0) return false;
+            --sp;
+            if (!(stack[sp].t > limit)) break;
+        }
+        cur = stack[sp];
+    }
+}
+#endif
+
 template <typename Real, typename Leaf>
 inline bool bvh_traverse(const Bvh &bvh, const RayPre<Real> &ray, unsigned mask, const Real &limit, Leaf &&leaf) {
+#if RC_BVH_AVX2
+    if constexpr (std::is_same_v<Real, float>) {
+        if (!bvh.wide8.empty()) {
+            if (bvh.uniform_vis & mask) return bvh8_traverse<false>(bvh, ray, mask, limit, leaf);
+            return bvh8_traverse<true>(bvh, ray, mask, limit, leaf);
+        }
+    }
+#endif
     if (bvh.wide.empty()) return false;
     if (bvh.uniform_vis & mask) return bvh_traverse_wide<false>(bvh, ray, mask, limit, leaf);
     return bvh_traverse_wide<true>(bvh, ray, mask, limit, leaf);

@@ -119,21 +119,25 @@ public:
             bvis.push_back(vis_[T_ + i]);
             ids.push_back(int32_t(T_ + i));
         }
-        bvh_ = build_bvh(boxes, bvis, resolve_threads(opt.threads));
+        bvh_ = build_bvh(boxes, bvis, resolve_threads(opt.threads), std::is_same_v<Real, float> && cpu_has_avx2());
         // Slot renumbering: every leaf starts at a multiple of 4 (its last group padded with empty
         // slots), so slots [4p, 4p + 4) are triangle packet p (TriPack4) and a leaf's packets are
         // first / 4 .. (first + count + 3) / 4 with no lookup. Only the leaf refs of the wide nodes
         // change; bvh_.order (build order) is kept as built.
         std::vector<uint32_t> old_slot;  // per new slot: build slot, or UINT32_MAX (padding)
         old_slot.reserve(bvh_.order.size() + bvh_.order.size() / 2 + 4);
-        for (Bvh4Node &n : bvh_.wide)
-            for (int c = 0; c < 4; ++c) {
-                if (!n.count[c]) continue;
-                const uint32_t old = n.ref[c];
-                n.ref[c] = uint32_t(old_slot.size());
-                for (uint32_t j = 0; j < n.count[c]; ++j) old_slot.push_back(old + j);
-                while (old_slot.size() % 4) old_slot.push_back(UINT32_MAX);
-            }
+        auto renumber = [&](auto &wide_nodes, int W) {
+            for (auto &n : wide_nodes)
+                for (int c = 0; c < W; ++c) {
+                    if (!n.count[c]) continue;
+                    const uint32_t old = n.ref[c];
+                    n.ref[c] = uint32_t(old_slot.size());
+                    for (uint32_t j = 0; j < n.count[c]; ++j) old_slot.push_back(old + j);
+                    while (old_slot.size() % 4) old_slot.push_back(UINT32_MAX);
+                }
+        };
+        renumber(bvh_.wide, 4);
+        renumber(bvh_.wide8, 8);
         const size_t nslot = old_slot.size();
         slot_geom_.assign(9 * nslot, Real(0));
         slot_id_.assign(nslot, -1);
