@@ -74,6 +74,10 @@ class WhittedRenderEngine(bpy.types.RenderEngine):
                 self.register_pass(scene, renderlayer, name, ch, chan, kind)
 
     # -- render -----------------------------------------------------------------------------
+    def should_cancel(self) -> bool:
+        """Polled by raycast_core.render between tiles: True once the user pressed Esc."""
+        return bool(self.test_break())
+
     def _fail(self, scene, msg):
         text = f"Whitted Raycaster: {msg}"
         print("WHITTED_RAYCASTER: ERROR", msg, flush=True)
@@ -117,6 +121,10 @@ class WhittedRenderEngine(bpy.types.RenderEngine):
                 cam, slice_window = ex.camera, window
         x0, y0, x1, y1 = window or (0, 0, W, H)
         w, h = x1 - x0, y1 - y0
+        try:        # before begin_result: Blender would allocate the passes of a huge frame first
+            raycast_core.check_resolution(W, H)
+        except raycast_core.RenderError as e:
+            return self._fail(scene, str(e))
         type(self).last_export = ex
         self.update_stats("", f"Whitted: exported {ex.stats['triangles']:,} triangles, "
                           f"{ex.stats['spheres']} spheres, {ex.stats['lights']} lights")
@@ -145,7 +153,7 @@ class WhittedRenderEngine(bpy.types.RenderEngine):
 
         try:
             rr = raycast_core.render(ex.scene, cam, ex.settings, on_tile=on_tile,
-                                     should_cancel=self.test_break)
+                                     should_cancel=self.should_cancel)
         except Exception as e:
             self.end_result(result, cancel=True)
             return self._fail(scene, f"render failed: {type(e).__name__}: {e}")

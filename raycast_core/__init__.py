@@ -9,10 +9,10 @@ from .camera import PerspectiveCamera, OrthographicCamera, PanoramicCamera, Came
 from .hits import Hits, ShadeResult
 from .backends import make_tracer
 from .plan import EffectPlan, plan_effects
-from .renderer import render, RenderResult, RenderStats, RenderError
+from .renderer import render, RenderResult, RenderStats, RenderError, check_resolution
 
 __all__ = ["Scene", "SceneBuilder", "SceneError", "Material", "Light", "VIS_ALL", "VIS_CAMERA",
            "VIS_SHADOW", "VIS_REFLECTION", "VIS_TRANSMISSION", "RenderSettings",
            "PerspectiveCamera", "OrthographicCamera", "PanoramicCamera", "CameraError",
            "CameraRays", "Hits", "ShadeResult", "make_tracer", "EffectPlan", "plan_effects",
-           "render", "RenderResult", "RenderStats", "RenderError"]
+           "render", "RenderResult", "RenderStats", "RenderError", "check_resolution"]

@@ -76,7 +76,8 @@ class RenderResult:
     cancelled: bool = False
 
 
-def _check_resolution(width: int, height: int) -> None:
+def check_resolution(width: int, height: int) -> None:
+    """Raises RenderError when a width x height render would not fit (call before allocating)."""
     pixels = int(width) * int(height)
     if pixels > MAX_PIXELS:
         raise RenderError(f"resolution {width}x{height} ({pixels:,} pixels) is above the supported "
@@ -114,7 +115,7 @@ def render(scene: Scene, camera, settings: RenderSettings | None = None, on_tile
            should_cancel=None) -> RenderResult:
     settings = settings or RenderSettings()
     W, H = int(camera.width), int(camera.height)
-    _check_resolution(W, H)
+    check_resolution(W, H)
     stats = RenderStats(backend=settings.backend)
     tracer_cls = tracer_class(settings.backend)      # import (and any editable rebuild) is not timed
     t_start = time.perf_counter()
