@@ -33,8 +33,11 @@ SKIP=$("$PY" -c "import sys; print(':'.join(str(getattr(f, 'path', '') or '') fo
 export SKBUILD_EDITABLE_SKIP="$SKIP"
 export PYTHONPATH="$PKG${PYTHONPATH:+:$PYTHONPATH}"
 export LD_PRELOAD="$(gcc -print-file-name=libasan.so):$(gcc -print-file-name=libubsan.so)"
-export ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:halt_on_error=1
-export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
+# Reports go to files as well: pytest's fd capture swallows a dying process's stderr.
+REPORTS=$BUILD/sanitizer-reports
+rm -rf "$REPORTS"; mkdir -p "$REPORTS"
+export ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:halt_on_error=1:log_path=$REPORTS/asan
+export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1:log_path=$REPORTS/ubsan
 export PYTHONMALLOC=malloc   # let ASan see Python-side buffers too
 # -P: do not put the cwd (the source tree, whose raycast_core has no _core) first on sys.path.
 
@@ -49,8 +52,10 @@ set +e
 "$PY" -P -m pytest -q -p no:cacheprovider tests/test_cpp_*.py tests/test_robustness_*.py tests/test_fuzz_*.py "$@" 2>&1 | tee "$LOG"
 rc=${PIPESTATUS[0]}
 set -e
-if grep -qE "runtime error:|ERROR: AddressSanitizer|ERROR: LeakSanitizer|SUMMARY: UndefinedBehaviorSanitizer" "$LOG"; then
-    echo "sanitize.sh: sanitizer report found (see $LOG)" >&2
+if grep -qE "runtime error:|ERROR: AddressSanitizer|ERROR: LeakSanitizer|SUMMARY: UndefinedBehaviorSanitizer" "$LOG" \
+   || [ -n "$(ls -A "$REPORTS" 2>/dev/null)" ]; then
+    cat "$REPORTS"/* 2>/dev/null | head -60 >&2
+    echo "sanitize.sh: sanitizer report found (see $LOG and $REPORTS)" >&2
     exit 1
 fi
 exit "$rc"
