@@ -73,9 +73,16 @@ def _fit_extents(fit: str, width: int, height: int, pixel_aspect: tuple, s: floa
     return (s, s / aspect) if horizontal else (s * aspect, s)
 
 
-def _check_fit(fit: str) -> None:
+def _check_fit(fit: str, shift=(0.0, 0.0)) -> None:
     if fit not in SENSOR_FITS:
         raise CameraError(f"sensor_fit must be one of {SENSOR_FITS}, got {fit!r}")
+    if not all(math.isfinite(v) for v in shift):
+        raise CameraError(f"shift must be finite, got {tuple(shift)}")
+
+
+def _fitted_sensor(fit: str, sensor_width: float, sensor_height: float) -> float:
+    """The sensor size (mm) along the fitted axis: Blender uses sensor_width for AUTO and HORIZONTAL."""
+    return sensor_height if fit == "VERTICAL" else sensor_width
 
 
 @dataclass(frozen=True)
@@ -147,18 +154,15 @@ class PerspectiveCamera(_CameraBase):
 
     def __post_init__(self):
         self._validate_common()
-        _check_fit(self.sensor_fit)
+        _check_fit(self.sensor_fit, (self.shift_x, self.shift_y))
         for name in ("lens", "sensor_width", "sensor_height"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise CameraError(f"{name} must be finite and > 0, got {v}")
-        if not (math.isfinite(self.shift_x) and math.isfinite(self.shift_y)):
-            raise CameraError("shift must be finite")
 
     def fitted_size(self) -> float:
-        """s = size / lens along the fitted axis (Blender: sensor_width for AUTO and HORIZONTAL)."""
-        size = self.sensor_height if self.sensor_fit == "VERTICAL" else self.sensor_width
-        return size / self.lens
+        """s = size / lens along the fitted axis."""
+        return _fitted_sensor(self.sensor_fit, self.sensor_width, self.sensor_height) / self.lens
 
     def extents(self) -> tuple[float, float]:
         return _fit_extents(self.sensor_fit, self.width, self.height, self.pixel_aspect,
@@ -195,7 +199,7 @@ class OrthographicCamera(_CameraBase):
 
     def __post_init__(self):
         self._validate_common()
-        _check_fit(self.sensor_fit)
+        _check_fit(self.sensor_fit, (self.shift_x, self.shift_y))
         if not (math.isfinite(self.ortho_scale) and self.ortho_scale > 0):
             raise CameraError(f"ortho_scale must be finite and > 0, got {self.ortho_scale}")
 
@@ -258,7 +262,7 @@ class PanoramicCamera(_CameraBase):
             lat = self.latitude_min + y * (self.latitude_max - self.latitude_min)
             d_cam = np.stack([np.cos(lat) * np.sin(lon), np.sin(lat), -np.cos(lat) * np.cos(lon)], 1)
         else:
-            size = self.sensor_height if self.sensor_fit == "VERTICAL" else self.sensor_width
+            size = _fitted_sensor(self.sensor_fit, self.sensor_width, self.sensor_height)
             sw, sh = _fit_extents(self.sensor_fit, self.width, self.height, self.pixel_aspect, size)
             u = (x - 0.5) * sw
             v = (y - 0.5) * sh

@@ -176,3 +176,10 @@ def test_integer_clip_values_give_float_ray_bounds():
                 rc.PanoramicCamera(width=4, height=3, clip_start=0, clip_end=100)):
         rays = cam.generate_rays(*cam.pixel_centers())
         assert rays.tmin.dtype == np.float64 and rays.tmax.dtype == np.float64
+
+
+def test_non_finite_shift_is_refused_for_perspective_and_orthographic():
+    import raycast_core as rc
+    for cls in (rc.PerspectiveCamera, rc.OrthographicCamera):
+        with pytest.raises(rc.CameraError, match="shift must be finite"):
+            cls(width=4, height=3, shift_x=float("nan"))
