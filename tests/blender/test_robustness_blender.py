@@ -88,3 +88,18 @@ def test_repeated_renders_do_not_grow_memory(open_blend, bpy_module, capsys):
               f"({after - before:+.1f} MiB)")
     assert "error" not in _marker(sc)
     assert after - before < 16.0
+
+
+def test_zero_area_faces_are_dropped_and_reported(open_blend, bpy_module):
+    sc = open_blend("diffuse_only", 10, backend="cpp")
+    me = bpy_module.data.objects["Cube"].data
+    co = np.zeros(len(me.vertices) * 3, np.float32)
+    me.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3)
+    co[1] = co[0]                       # collapse one edge: every face on it loses its area
+    me.vertices.foreach_set("co", co.ravel())
+    me.update()
+    bpy_module.ops.render.render()
+    info = _marker(sc)
+    assert "error" not in info
+    assert any("zero-area" in w for w in info["warnings"]), info["warnings"]
