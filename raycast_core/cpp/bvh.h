@@ -87,9 +87,11 @@ static_assert(sizeof(Bvh8Node) == 256, "8-wide BVH nodes must stay 256 bytes");
 constexpr int kMaxLeafSize = 8;
 // Leaf cost per primitive in SAH units (one node traversal = 1) when deciding leaf vs split. The
 // float32 watertight tracer tests 4 triangles at once (tracer.h, TriPack4), so a primitive costs
-// about half a traversal step there; measured at 100k triangles (vs 1.0): incoherent rays +25 %,
-// coherent +3 to 6 %. The tree shape never changes results (closest hit with the id tie rule).
-constexpr double kLeafCost = 0.5;
+// less than a traversal step there. Measured on the 100k-triangle benchmark sphere (C++ harness,
+// 8-wide nodes, vs 1.0): 0.3 to 0.6 +10 to 15 %, 0.7 +5 to 15 % over those, 0.8 and 0.9 slower
+// again; tuned on that one mesh. The tree shape never changes results (closest hit with the id
+// tie rule; any hit).
+constexpr double kLeafCost = 0.7;
 constexpr int kSahBins = 16;
 constexpr int kSahDepth = 48;
 constexpr int kStackSize = 128;
