@@ -55,6 +55,7 @@ struct HitRecord {
     Real t = std::numeric_limits<Real>::infinity();
     int32_t prim = -1;
     Real b0 = 0, b1 = 0, b2 = 0;
+    uint32_t slot = UINT32_MAX;  // BVH slot of a triangle or sphere hit (tracer-internal)
 };
 
 // What the shader and the Hits arrays need about a hit.
@@ -197,7 +198,19 @@ public:
         h.object = object_[id];
         h.material = material_[id];
         if (id < T_) {
-            triangle_hit_point(vertex(id, 0), vertex(id, 1), vertex(id, 2), rec.b0, rec.b1, rec.b2, h.p, h.p_err, h.ng);
+            // The vertices from the hit's slot (rec.slot, set for every triangle hit): the same
+            // Real values as vertex(id, c), without the index -> vertex cache misses; the float32
+            // packet was just read by the test.
+            Vec3<Real> v[3];
+#if RC_BVH_SSE
+            if constexpr (std::is_same_v<Real, float>) {
+                const TriPack4 &pk = packs_[rec.slot / 4];
+                const unsigned l = rec.slot % 4;
+                for (int c = 0; c < 3; ++c) v[c] = {pk.v[3 * c][l], pk.v[3 * c + 1][l], pk.v[3 * c + 2][l]};
+            } else
+#endif
+            for (int c = 0; c < 3; ++c) v[c] = load3<Real>(&slot_geom_[9 * size_t(rec.slot) + 3 * size_t(c)]);
+            triangle_hit_point(v[0], v[1], v[2], rec.b0, rec.b1, rec.b2, h.p, h.p_err, h.ng);
             const float *n = &cn_[9 * id];
             const Vec3<Real> ns = rec.b0 * load3<Real>(n) + rec.b1 * load3<Real>(n + 3) + rec.b2 * load3<Real>(n + 6);
             const Real l = length(ns);
@@ -294,11 +307,11 @@ private:
             const int l = __builtin_ctz(ok);
             ok &= ok - 1;
             if (fast >> l & 1) {
-                if (hit(tt[l], pk.id[l], b0[l], b1[l], b2[l])) return true;
+                if (hit(tt[l], pk.id[l], b0[l], b1[l], b2[l], uint32_t(4 * p + size_t(l)))) return true;
             } else {
                 TriHit<float> h;
                 if (intersect_triangle_watertight(wr, &slot_geom_[9 * (4 * p + size_t(l))], tmin, limit, h) &&
-                    hit(h.t, pk.id[l], h.b0, h.b1, h.b2))
+                    hit(h.t, pk.id[l], h.b0, h.b1, h.b2, uint32_t(4 * p + size_t(l))))
                     return true;
             }
         }
@@ -313,9 +326,9 @@ private:
         const RayPre<Real> r(ray);
         const WatertightRay<Real> wr(ray.o, ray.d);
         Real limit = ray.tmax;
-        auto accept = [&](Real t, int32_t id, Real b0, Real b1, Real b2) {
+        auto accept = [&](Real t, int32_t id, Real b0, Real b1, Real b2, uint32_t slot = UINT32_MAX) {
             if (t < best.t || (t == best.t && id < best.prim)) {
-                best = {t, id, b0, b1, b2};
+                best = {t, id, b0, b1, b2, slot};
                 limit = next_float_up(t);
             }
         };
@@ -325,8 +338,8 @@ private:
         if constexpr (std::is_same_v<Real, float> && TT == TriangleTest::watertight) {
             if (bvh_.uniform_vis & mask) {
                 const PackRay pr(wr, r.tmin);
-                auto hit = [&](float t, int32_t id, float b0, float b1, float b2) {
-                    accept(t, id, b0, b1, b2);
+                auto hit = [&](float t, int32_t id, float b0, float b1, float b2, uint32_t slot) {
+                    accept(t, id, b0, b1, b2, slot);
                     return false;
                 };
                 bvh_traverse(bvh_, r, mask, limit, [&](uint32_t first, unsigned count) {
@@ -344,7 +357,7 @@ private:
             for (size_t s = first; s < size_t(first) + count; ++s) {
                 if (!(slot_vis_[s] & mask)) continue;
                 TriHit<Real> h;
-                if (test_slot<TT>(s, r, wr, limit, h)) accept(h.t, slot_id_[s], h.b0, h.b1, h.b2);
+                if (test_slot<TT>(s, r, wr, limit, h)) accept(h.t, slot_id_[s], h.b0, h.b1, h.b2, uint32_t(s));
             }
             return false;
         });
@@ -392,7 +405,7 @@ private:
         if constexpr (std::is_same_v<Real, float> && TT == TriangleTest::watertight) {
             if (bvh_.uniform_vis & mask) {
                 const PackRay pr(wr, r.tmin);
-                auto hit = [](float, int32_t, float, float, float) { return true; };
+                auto hit = [](float, int32_t, float, float, float, uint32_t) { return true; };
                 return bvh_traverse(bvh_, r, mask, limit, [&](uint32_t first, unsigned count) {
                     for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
                         if (test_pack(p, pr, wr, r.tmin, limit, hit)) return true;
