@@ -251,11 +251,10 @@ private:
 #if RC_BVH_SSE
     // Watertight test of the 4 triangles of packet pk (float32), the scalar test's arithmetic lane
     // by lane: the same float operations in the same order (no contraction), the edge functions as
-    // differences of exact double products rounded once to float (two lanes per register). A lane
-    // whose vertices are all conservatively in front of the origin (the scalar test's fast
-    // acceptance) is decided here; a lane that passes every test before it but not that one goes
-    // to the scalar test (whose delta_t bound then decides), so every lane's hit/miss, t and
-    // barycentrics are the scalar test's. hit(t, id, b0, b1, b2) returns true to stop.
+    // differences of exact double products rounded once to float (two lanes per register), the
+    // fast acceptance (every vertex conservatively in front of the origin) and, only when a lane
+    // needs it, the delta_t bound; so every lane's hit/miss, t and barycentrics are the scalar
+    // test's. hit(t, id, b0, b1, b2, slot) returns true to stop.
     struct PackRay {
         __m128 ox, oy, oz, Sx, Sy, Sz, tmin;
         int kx, ky, kz;
@@ -270,7 +269,7 @@ private:
         return _mm_movelh_ps(_mm_cvtpd_ps(lo), _mm_cvtpd_ps(hi));
     }
     template <typename Hit>
-    bool test_pack(size_t p, const PackRay &pr, const WatertightRay<float> &wr, float tmin, float limit, Hit &&hit) const {
+    bool test_pack(size_t p, const PackRay &pr, float limit, Hit &&hit) const {
         const TriPack4 &pk = packs_[p];
         const __m128 az = _mm_sub_ps(_mm_load_ps(pk.v[pr.kz]), pr.oz);
         const __m128 bz = _mm_sub_ps(_mm_load_ps(pk.v[3 + pr.kz]), pr.oz);
@@ -298,6 +297,26 @@ private:
         const __m128 max_zt = _mm_max_ps(_mm_and_ps(z0, absmask), _mm_max_ps(_mm_and_ps(z1, absmask), _mm_and_ps(z2, absmask)));
         const __m128 delta_z = _mm_mul_ps(_mm_set1_ps(gamma<float>(3)), max_zt);
         const unsigned fast = unsigned(_mm_movemask_ps(_mm_cmpgt_ps(_mm_min_ps(_mm_min_ps(z0, z1), z2), delta_z)));
+        if ((ok & fast) != ok) {
+            // Lanes next to the origin: the scalar test's delta_t bound, the same float operations
+            // in the same order (max of |.| over three values: any order gives the same value).
+            const __m128 max_xt = _mm_max_ps(_mm_and_ps(ax, absmask), _mm_max_ps(_mm_and_ps(bx, absmask), _mm_and_ps(cx, absmask)));
+            const __m128 max_yt = _mm_max_ps(_mm_and_ps(ay, absmask), _mm_max_ps(_mm_and_ps(by, absmask), _mm_and_ps(cy, absmask)));
+            const __m128 delta_x = _mm_mul_ps(_mm_set1_ps(gamma<float>(5)), _mm_add_ps(max_xt, max_zt));
+            const __m128 delta_y = _mm_mul_ps(_mm_set1_ps(gamma<float>(5)), _mm_add_ps(max_yt, max_zt));
+            const __m128 delta_e = _mm_mul_ps(
+                _mm_set1_ps(2.0f),
+                _mm_add_ps(_mm_add_ps(_mm_mul_ps(_mm_mul_ps(_mm_set1_ps(gamma<float>(2)), max_xt), max_yt), _mm_mul_ps(delta_y, max_xt)),
+                           _mm_mul_ps(delta_x, max_yt)));
+            const __m128 max_e = _mm_max_ps(_mm_and_ps(e0, absmask), _mm_max_ps(_mm_and_ps(e1, absmask), _mm_and_ps(e2, absmask)));
+            const __m128 delta_t = _mm_mul_ps(
+                _mm_mul_ps(_mm_set1_ps(3.0f),
+                           _mm_add_ps(_mm_add_ps(_mm_mul_ps(_mm_mul_ps(_mm_set1_ps(gamma<float>(3)), max_e), max_zt), _mm_mul_ps(delta_e, max_zt)),
+                                      _mm_mul_ps(delta_z, max_e))),
+                _mm_and_ps(inv, absmask));
+            ok &= fast | unsigned(_mm_movemask_ps(_mm_cmpnle_ps(t, delta_t)));
+            if (!ok) return false;
+        }
         alignas(16) float tt[4], b0[4], b1[4], b2[4];
         _mm_store_ps(tt, t);
         _mm_store_ps(b0, _mm_mul_ps(e0, inv));
@@ -306,14 +325,7 @@ private:
         while (ok) {
             const int l = __builtin_ctz(ok);
             ok &= ok - 1;
-            if (fast >> l & 1) {
-                if (hit(tt[l], pk.id[l], b0[l], b1[l], b2[l], uint32_t(4 * p + size_t(l)))) return true;
-            } else {
-                TriHit<float> h;
-                if (intersect_triangle_watertight(wr, &slot_geom_[9 * (4 * p + size_t(l))], tmin, limit, h) &&
-                    hit(h.t, pk.id[l], h.b0, h.b1, h.b2, uint32_t(4 * p + size_t(l))))
-                    return true;
-            }
+            if (hit(tt[l], pk.id[l], b0[l], b1[l], b2[l], uint32_t(4 * p + size_t(l)))) return true;
         }
         return false;
     }
@@ -344,7 +356,7 @@ private:
                 };
                 bvh_traverse(bvh_, r, mask, limit, [&](uint32_t first, unsigned count) {
                     for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
-                        test_pack(p, pr, wr, r.tmin, limit, hit);
+                        test_pack(p, pr, limit, hit);
                     if (S_) spheres_in_leaf(first, count, r, limit, [&](Real t, int32_t id) { accept(t, id, 0, 0, 0); return false; });
                     return false;
                 });
@@ -408,7 +420,7 @@ private:
                 auto hit = [](float, int32_t, float, float, float, uint32_t) { return true; };
                 return bvh_traverse(bvh_, r, mask, limit, [&](uint32_t first, unsigned count) {
                     for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
-                        if (test_pack(p, pr, wr, r.tmin, limit, hit)) return true;
+                        if (test_pack(p, pr, limit, hit)) return true;
                     return S_ && spheres_in_leaf(first, count, r, limit, [](Real, int32_t) { return true; });
                 });
             }
