@@ -60,6 +60,7 @@ struct Builder {
     std::vector<FBox> boxes;
     std::vector<float> centroid;  // 4 per primitive (x, y, z, x)
     std::vector<uint32_t> order;
+    double leaf_cost = kLeafCostScalar;
 
     Builder(const std::vector<BBoxD> &b, const std::vector<uint8_t> &v) : vis(v) {
         boxes.resize(b.size());
@@ -179,7 +180,7 @@ struct Builder {
             best_axis >= 0 ? 1.0 + (parent_area > 0 ? best_cost / parent_area : double(count)) : 0.0;
         uint32_t mid;
         if (best_axis >= 0) {
-            if (count <= uint32_t(kMaxLeafSize) && kLeafCost * double(count) <= split_cost)
+            if (count <= uint32_t(kMaxLeafSize) && leaf_cost * double(count) <= split_cost)
                 return make_leaf(out, ni, begin, end, box);
             const int axis = best_axis, split = best_bin;
             auto it = std::partition(order.begin() + begin, order.begin() + end, [&](uint32_t p) {
@@ -324,10 +325,12 @@ void collapse_root(const std::vector<BvhNode> &nodes, std::vector<Node> &wide) {
 
 }  // namespace
 
-Bvh build_bvh(const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &vis, int threads, bool wide8) {
+Bvh build_bvh(const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &vis, int threads, bool wide8,
+              double leaf_cost) {
     Bvh out;
     if (boxes.empty()) return out;
     Builder b(boxes, vis);
+    b.leaf_cost = leaf_cost;
     Sub root;
     root.nodes.reserve(2 * boxes.size());
     root.nodes.emplace_back();

@@ -14,7 +14,7 @@
 //
 // Build (bvh.cpp): top-down binned SAH (Wald 2007; pbrt-v4 BVHAggregate::buildRecursive), 16
 // centroid bins on each axis (one pass bins all three axes), cost = 1 (traversal) + sum_i A_i/A N_i;
-// a node becomes a leaf when kLeafCost * N is no more than that and it has <= kMaxLeafSize
+// a node becomes a leaf when leaf_cost * N is no more than that and it has <= kMaxLeafSize
 // primitives. Depth is capped (median splits past kSahDepth) so the traversal stacks cannot overflow. Parallel: the
 // subtrees below the first kParDepth levels (of >= kParMin primitives) are built as separate
 // tasks into their own node arrays and merged in a fixed order, so the result is the same node
@@ -85,13 +85,15 @@ struct alignas(64) Bvh8Node {
 static_assert(sizeof(Bvh8Node) == 256, "8-wide BVH nodes must stay 256 bytes");
 
 constexpr int kMaxLeafSize = 8;
-// Leaf cost per primitive in SAH units (one node traversal = 1) when deciding leaf vs split. The
-// float32 watertight tracer tests 4 triangles at once (tracer.h, TriPack4), so a primitive costs
-// less than a traversal step there. Measured on the 100k-triangle benchmark sphere (C++ harness,
-// 8-wide nodes, vs 1.0): 0.3 to 0.6 +10 to 15 %, 0.7 +5 to 15 % over those, 0.8 and 0.9 slower
-// again; tuned on that one mesh. The tree shape never changes results (closest hit with the id
-// tie rule; any hit).
-constexpr double kLeafCost = 0.7;
+// Leaf cost per primitive in SAH units (one node traversal = 1) when deciding leaf vs split
+// (build_bvh's leaf_cost). The float32 tracer tests 4 triangles at once (tracer.h, TriPack4), so
+// a primitive costs less than a traversal step there: kLeafCostPacked. Measured on the
+// 100k-triangle benchmark sphere (C++ harness, 8-wide nodes, vs 1.0): 0.3 to 0.6 +10 to 15 %, 0.7
+// +5 to 15 % over those, 0.8 and 0.9 slower again; tuned on that one mesh. float64 tracers keep
+// scalar leaves and 1.0 (0.7 made them 0.91x). The tree shape never changes results (closest hit
+// with the id tie rule; any hit).
+constexpr double kLeafCostPacked = 0.7;
+constexpr double kLeafCostScalar = 1.0;
 constexpr int kSahBins = 16;
 constexpr int kSahDepth = 48;
 constexpr int kStackSize = 128;
@@ -110,8 +112,9 @@ struct Bvh {
 };
 
 // boxes: one per primitive (non-empty); vis: its visibility flags; threads: build workers (>= 1).
-// wide8: collapse to Bvh8Node (wide8) instead of Bvh4Node (wide).
-Bvh build_bvh(const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &vis, int threads = 1, bool wide8 = false);
+// wide8: collapse to Bvh8Node (wide8) instead of Bvh4Node (wide); leaf_cost: see kLeafCostPacked.
+Bvh build_bvh(const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &vis, int threads = 1, bool wide8 = false,
+              double leaf_cost = kLeafCostScalar);
 
 // True when the CPU running this has AVX2 (checked once). The extension is compiled for the
 // x86-64 baseline; only the functions marked RC_TARGET_AVX2 use AVX instructions.

@@ -120,8 +120,9 @@ public:
             bvis.push_back(vis_[T_ + i]);
             ids.push_back(int32_t(T_ + i));
         }
-        bvh_ = build_bvh(boxes, bvis, resolve_threads(opt.threads), std::is_same_v<Real, float> && cpu_has_avx2());
-        // Slot renumbering: every leaf starts at a multiple of 4 (its last group padded with empty
+        bvh_ = build_bvh(boxes, bvis, resolve_threads(opt.threads), std::is_same_v<Real, float> && cpu_has_avx2(),
+                         std::is_same_v<Real, float> && RC_BVH_SSE ? kLeafCostPacked : kLeafCostScalar);
+        // Slot renumbering (float32 with SSE only): every leaf starts at a multiple of 4 (its last group padded with empty
         // slots), so slots [4p, 4p + 4) are triangle packet p (TriPack4) and a leaf's packets are
         // first / 4 .. (first + count + 3) / 4 with no lookup. Only the leaf refs of the wide nodes
         // change; bvh_.order (build order) is kept as built.
@@ -137,8 +138,13 @@ public:
                     while (old_slot.size() % 4) old_slot.push_back(UINT32_MAX);
                 }
         };
-        renumber(bvh_.wide, 4);
-        renumber(bvh_.wide8, 8);
+        constexpr bool packed = std::is_same_v<Real, float> && RC_BVH_SSE;
+        if (packed) {
+            renumber(bvh_.wide, 4);
+            renumber(bvh_.wide8, 8);
+        } else {  // float64 / no SSE: no packets, the build's slot order unchanged
+            for (uint32_t k = 0; k < uint32_t(bvh_.order.size()); ++k) old_slot.push_back(k);
+        }
         const size_t nslot = old_slot.size();
         slot_geom_.assign(9 * nslot, Real(0));
         slot_id_.assign(nslot, -1);
