@@ -24,7 +24,7 @@ import numpy as np
 
 from .backends import tracer_class
 from .plan import EffectPlan, plan_effects
-from .sampling import filter_radius, filter_weight, pixel_samples
+from .sampling import filter_radius, filter_weight_1d, pixel_samples
 from .scene import Scene
 from .settings import RenderSettings
 
@@ -207,16 +207,25 @@ def _supersample_tile(scene, camera, tracer, plan, settings, stats, rect, margin
     h, w = y1 - y0, x1 - x0
     acc = np.zeros((h * w, 4))
     wsum = np.zeros(h * w)
-    for dj in range(-margin, margin + 1):
-        for di in range(-margin, margin + 1):
-            ti, tj = cols + di, rows + dj
-            inside = (ti >= x0) & (ti < x1) & (tj >= y0) & (tj < y1)
-            wgt = filter_weight(settings.pixel_filter, settings.filter_width,
-                                px - (ti + 0.5), py - (tj + 0.5)) * inside
-            target = np.where(inside, (tj - y0) * w + (ti - x0), 0)
+    # The filter is separable: one weight per sample and column (row) offset, zero for targets
+    # outside the tile; a sample's weight for pixel (i+di, j+dj) is wx[di] * wy[dj].
+    offsets = range(-margin, margin + 1)
+    kind, width = settings.pixel_filter, settings.filter_width
+    wx = {di: filter_weight_1d(kind, width, px - (cols + di + 0.5))
+          * ((cols + di >= x0) & (cols + di < x1)) for di in offsets}
+    wy = {dj: filter_weight_1d(kind, width, py - (rows + dj + 0.5))
+          * ((rows + dj >= y0) & (rows + dj < y1)) for dj in offsets}
+    for dj in offsets:
+        for di in offsets:
+            wgt = wy[dj] * wx[di]
+            sel = np.nonzero(wgt)[0]          # zero weights add nothing: skip them
+            if not len(sel):
+                continue
+            wgt = wgt[sel]
+            target = (rows[sel] + dj - y0) * w + (cols[sel] + di - x0)
             wsum += np.bincount(target, weights=wgt, minlength=h * w)
             for c in range(4):
-                acc[:, c] += np.bincount(target, weights=wgt * values[:, c], minlength=h * w)
+                acc[:, c] += np.bincount(target, weights=wgt * values[sel, c], minlength=h * w)
     out = acc / np.maximum(wsum, 1e-300)[:, None]
     stats.times["reconstruct"] += time.perf_counter() - t0
     return out.reshape(h, w, 4).astype(np.float32)

@@ -75,9 +75,12 @@ def pixel_samples(x0: int, y0: int, x1: int, y1: int, n: int, seed: int):
 
 def blackman_harris(x: np.ndarray, width: float) -> np.ndarray:
     x = np.asarray(x, np.float64)
-    u = 2.0 * np.pi * (x / width + 0.5)
-    f = 0.35875 - 0.48829 * np.cos(u) + 0.14128 * np.cos(2 * u) - 0.01168 * np.cos(3 * u)
-    return np.where(np.abs(x) < width / 2, f, 0.0)
+    inside = np.abs(x) < width / 2
+    out = np.zeros(x.shape)
+    # one cosine per sample: cos 2u = 2c^2 - 1, cos 3u = 4c^3 - 3c (Chebyshev), c = cos u
+    c = np.cos(2.0 * np.pi * (x[inside] / width + 0.5))
+    out[inside] = 0.35875 - 0.48829 * c + 0.14128 * (2 * c * c - 1) - 0.01168 * c * (4 * c * c - 3)
+    return out
 
 
 def filter_radius(kind: str, width: float) -> float:
@@ -85,7 +88,13 @@ def filter_radius(kind: str, width: float) -> float:
     return 0.5 if kind == "box" else width / 2.0
 
 
-def filter_weight(kind: str, width: float, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+def filter_weight_1d(kind: str, width: float, d: np.ndarray) -> np.ndarray:
+    """One axis of the separable filter at offset d (pixels) from a pixel centre."""
+    d = np.asarray(d, np.float64)
     if kind == "box":  # half-open footprint [-1/2, 1/2): each sample belongs to exactly one pixel
-        return ((dx >= -0.5) & (dx < 0.5) & (dy >= -0.5) & (dy < 0.5)).astype(np.float64)
-    return blackman_harris(dx, width) * blackman_harris(dy, width)
+        return ((d >= -0.5) & (d < 0.5)).astype(np.float64)
+    return blackman_harris(d, width)
+
+
+def filter_weight(kind: str, width: float, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    return filter_weight_1d(kind, width, dx) * filter_weight_1d(kind, width, dy)
