@@ -41,6 +41,7 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdlib>
 #include <type_traits>
 #include <vector>
 
@@ -122,8 +123,11 @@ Bvh build_bvh(const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &vis, 
 #define RC_BVH_AVX2 1
 #include <immintrin.h>
 #define RC_TARGET_AVX2 __attribute__((target("avx2")))
+// RC_NO_AVX2=1 in the environment (read once) forces the baseline paths, to test them on AVX2 CPUs.
 inline bool cpu_has_avx2() {
     static const bool has = [] {
+        const char *off = std::getenv("RC_NO_AVX2");
+        if (off && off[0] && off[0] != '0') return false;
         __builtin_cpu_init();
         return __builtin_cpu_supports("avx2") != 0;
     }();
