@@ -20,7 +20,7 @@ import sys
 
 import numpy as np
 
-from common import OUT_DIR, machine, markdown_table, uv_sphere_mesh, write_out
+from common import machine, markdown_table, sample_times, save_figure, uv_sphere_mesh, write_out
 
 from raycast_core import Material, RenderSettings, SceneBuilder, VIS_ALL, render  # noqa: E402
 from raycast_core import _core, demo_scenes  # noqa: E402
@@ -46,16 +46,6 @@ def sweep_points(tiny: bool):
         pts += [("spp=16 max_depth=4", BASE.with_(samples=16, max_depth=4))]
         pts += [("spp=4 max_depth=2", BASE.with_(samples=4, max_depth=2))]
     return [("defaults", BASE)] + pts
-
-
-def sample_times(fn, repeats: int) -> list:
-    import time
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return out
 
 
 def rmse(a, b) -> float:
@@ -197,8 +187,7 @@ def main(argv=None) -> int:
         ax.set_xlabel("render time (ms, min of repeats, 1 thread)"), ax.set_ylabel("RMSE vs converged reference")
         ax.set_title(f"Whitted scene {W}x{H}: time vs error")
         ax.legend()
-        fig.tight_layout()
-        fig.savefig(f"{OUT_DIR}/accuracy_time.png", dpi=110)
+        save_figure(fig, "accuracy_time.png")
     except ImportError:
         print("matplotlib missing: no plot")
     print(f"wrote {path}")

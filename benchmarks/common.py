@@ -12,28 +12,63 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from primary_rays import uv_sphere_mesh, camera_rays  # noqa: E402,F401
 
 OUT_DIR = os.environ.get("RAYCAST_BENCH_OUT") or os.path.join(ROOT, "out", "benchmarks")  # tests: a temp dir
 
 
+def sample_times(fn, repeats: int) -> list:
+    """Wall-clock seconds of `repeats` calls of fn() (other jobs share the machine: take the best)."""
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
 def best_time(fn, repeats: int) -> float:
-    """Best of `repeats` wall-clock timings of fn() (other jobs share the machine)."""
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+    """Best of `repeats` wall-clock timings of fn()."""
+    return min(sample_times(fn, repeats))
 
 
-def median_time(fn, repeats: int) -> float:
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+def save_figure(fig, name: str) -> str:
+    """tight_layout + savefig into OUT_DIR; returns the path."""
+    path = os.path.join(OUT_DIR, name)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def uv_sphere_mesh(n_triangles: int):
+    """UV sphere (radius 1) with about n_triangles triangles: nu = 2 nv, 2 nu (nv - 1) triangles."""
+    nv = max(3, int(round(np.sqrt(n_triangles / 4))))
+    nu = 2 * nv
+    th = np.linspace(0, np.pi, nv + 1)[1:-1]
+    ph = np.linspace(0, 2 * np.pi, nu, endpoint=False)
+    t, p = np.meshgrid(th, ph, indexing="ij")
+    ring = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1).reshape(-1, 3)
+    verts = np.concatenate([[[0, 0, 1.0]], ring, [[0, 0, -1.0]]])
+    j = np.arange(nu)
+    jn = (j + 1) % nu
+    faces = [np.stack([np.zeros(nu, int), 1 + j, 1 + jn], 1)]
+    i = np.arange(nv - 2)[:, None]
+    a, b = 1 + i * nu + j, 1 + i * nu + jn
+    faces.append(np.stack([a, a + nu, b + nu], -1).reshape(-1, 3))
+    faces.append(np.stack([a, b + nu, b], -1).reshape(-1, 3))
+    last = len(verts) - 1
+    base = 1 + (nv - 2) * nu
+    faces.append(np.stack([base + j, np.full(nu, last), base + jn], 1))
+    return verts, np.concatenate(faces).astype(np.int32)
+
+
+def camera_rays(res: int):
+    """res x res pinhole rays from (0, -3, 0) towards the origin, 40 degree field of view."""
+    x, y = np.meshgrid((np.arange(res) + 0.5) / res * 2 - 1, 1 - (np.arange(res) + 0.5) / res * 2)
+    half = np.tan(np.radians(20.0))
+    d = np.stack([x.ravel() * half, np.ones(x.size), y.ravel() * half], 1)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o = np.tile([0.0, -3.0, 0.0], (x.size, 1))
+    return o, d, np.zeros(x.size), np.full(x.size, np.inf)
 
 
 def machine() -> str:

@@ -22,46 +22,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from raycast_core import Material, RenderSettings, SceneBuilder  # noqa: E402
 from raycast_core.backend_cpp import CppTracer  # noqa: E402
 
-
-def uv_sphere_mesh(n_triangles: int):
-    """UV sphere (radius 1) with about n_triangles triangles: nu = 2 nv, 2 nu (nv - 1) triangles."""
-    nv = max(3, int(round(np.sqrt(n_triangles / 4))))
-    nu = 2 * nv
-    th = np.linspace(0, np.pi, nv + 1)[1:-1]
-    ph = np.linspace(0, 2 * np.pi, nu, endpoint=False)
-    t, p = np.meshgrid(th, ph, indexing="ij")
-    ring = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1).reshape(-1, 3)
-    verts = np.concatenate([[[0, 0, 1.0]], ring, [[0, 0, -1.0]]])
-    j = np.arange(nu)
-    jn = (j + 1) % nu
-    faces = [np.stack([np.zeros(nu, int), 1 + j, 1 + jn], 1)]
-    i = np.arange(nv - 2)[:, None]
-    a, b = 1 + i * nu + j, 1 + i * nu + jn
-    faces.append(np.stack([a, a + nu, b + nu], -1).reshape(-1, 3))
-    faces.append(np.stack([a, b + nu, b], -1).reshape(-1, 3))
-    last = len(verts) - 1
-    base = 1 + (nv - 2) * nu
-    faces.append(np.stack([base + j, np.full(nu, last), base + jn], 1))
-    return verts, np.concatenate(faces).astype(np.int32)
-
-
-def camera_rays(res: int):
-    """res x res pinhole rays from (0, -3, 0) towards the origin, 40 degree field of view."""
-    x, y = np.meshgrid((np.arange(res) + 0.5) / res * 2 - 1, 1 - (np.arange(res) + 0.5) / res * 2)
-    half = np.tan(np.radians(20.0))
-    d = np.stack([x.ravel() * half, np.ones(x.size), y.ravel() * half], 1)
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    o = np.tile([0.0, -3.0, 0.0], (x.size, 1))
-    return o, d, np.zeros(x.size), np.full(x.size, np.inf)
-
-
-def best_time(fn, repeats: int) -> float:
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from common import best_time, camera_rays, uv_sphere_mesh  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -23,7 +23,7 @@ import sys
 
 import numpy as np
 
-from common import OUT_DIR, best_time, camera_rays, machine, markdown_table, mesh_scene, write_out
+from common import best_time, camera_rays, machine, markdown_table, mesh_scene, save_figure, write_out
 
 from raycast_core import RenderSettings  # noqa: E402
 from raycast_core.backend_cpp import CppTracer  # noqa: E402
@@ -104,8 +104,7 @@ def main(argv=None) -> int:
         a2.semilogx(Ts, [p[2] for p in plot], "o-", label="trace ns/ray")
         a2.semilogx(Ts, np.log2(Ts) * plot[-1][2] / np.log2(Ts[-1]), "k--", label="log n")
         a2.set_xlabel("triangles"), a2.set_ylabel("ns per primary ray"), a2.legend()
-        fig.tight_layout()
-        fig.savefig(f"{OUT_DIR}/scaling.png", dpi=110)
+        save_figure(fig, "scaling.png")
     except ImportError:
         print("matplotlib missing: no plot")
     print(f"wrote {path}")
