@@ -64,7 +64,13 @@ def scene_arrays(scene: Scene) -> dict:
 class CppTracer:
     """Tracer backed by the C++ core; see docs/core-api.md for the methods' contract."""
 
-    def __init__(self, scene: Scene, settings: RenderSettings):
+    def __init__(self, scene: Scene, settings: RenderSettings, *, two_level: bool = False, reuse=None):
+        """``two_level``: per-object bottom-level BVHs (world space) under a top-level BVH over
+        their bounds (same results bit for bit; slower to trace, see docs/core-api.md).
+        ``reuse``: a previous ``CppTracer`` (implies ``two_level``): the bottom-level BVHs of
+        objects whose triangle/sphere arrays are bit-identical in the tracer precision are shared
+        with it instead of rebuilt; a single-level or other-precision ``reuse`` shares nothing.
+        Materials, lights and world always come from ``scene``."""
         if not isinstance(scene, Scene):
             raise ValueError(f"CppTracer needs a raycast_core.Scene, got {type(scene).__name__}")
         if not isinstance(settings, RenderSettings):
@@ -73,8 +79,13 @@ class CppTracer:
         self.settings = settings
         self.dtype = np.dtype(np.float32 if settings.precision == "float32" else np.float64)
         cls = _core.Tracer32 if self.dtype == np.float32 else _core.Tracer64
+        if reuse is not None and not isinstance(reuse, CppTracer):
+            raise ValueError(f"reuse must be a CppTracer or None, got {type(reuse).__name__}")
+        prev = reuse._core if reuse is not None and isinstance(reuse._core, cls) else None
+        self.two_level = bool(two_level or reuse is not None)
         self._core = cls(scene_arrays(scene), _TRIANGLE[settings.triangle_test], _SPHERE[settings.sphere_test],
-                         _OFFSET[settings.offset], float(settings.fixed_epsilon), int(settings.threads))
+                         _OFFSET[settings.offset], float(settings.fixed_epsilon), int(settings.threads),
+                         self.two_level, prev)
 
     @property
     def threads(self) -> int:
@@ -85,7 +96,14 @@ class CppTracer:
         self._core.threads = int(n)
 
     def bvh_info(self) -> dict:
+        """BVH figures plus ``two_level``, ``blas_count``, ``tlas_nodes``, ``blas_built`` and
+        ``blas_reused`` (how many bottom-level BVHs this tracer built / took from ``reuse``)."""
         return dict(self._core.bvh_info())
+
+    def stats(self) -> dict:
+        """``{"blas_built": n, "blas_reused": m}`` of this tracer's construction."""
+        i = self._core.bvh_info()
+        return {"blas_built": int(i["blas_built"]), "blas_reused": int(i["blas_reused"])}
 
     # -- conversions -------------------------------------------------------------------------
     def _rays(self, origins, directions, tmin, tmax):

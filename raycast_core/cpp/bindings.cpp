@@ -6,7 +6,9 @@
 //
 // Classes Tracer32 / Tracer64 (precision float32 / float64):
 //   TracerXX(arrays: dict[str, ndarray], triangle_test: int, sphere_test: int, offset: int,
-//            fixed_epsilon: float, threads: int)
+//            fixed_epsilon: float, threads: int, two_level: bool = False, reuse: TracerXX | None = None)
+//     two_level: per-object bottom-level BVHs + a top-level BVH (tracer.h); reuse (implies
+//     two_level): share the BLASes of that tracer whose geometry is bit-identical
 //   .intersect(o, d, tmin, tmax, mask) -> (t, prim_id, object_id, material, bary, position,
 //                                          position_error, geom_normal, shading_normal)
 //   .intersect_ids(o, d, tmin, tmax, mask) -> (t, prim_id): the same closest hit as intersect
@@ -181,7 +183,8 @@ unsigned check_mask(int mask) {
 template <typename Real>
 class PyTracer {
 public:
-    PyTracer(const nb::dict &a, int triangle_test, int sphere_test, int offset, double fixed_epsilon, int threads) {
+    PyTracer(const nb::dict &a, int triangle_test, int sphere_test, int offset, double fixed_epsilon, int threads,
+             bool two_level, const PyTracer *reuse) {
         if (triangle_test < 0 || triangle_test > 1) fail("triangle_test must be 0 (watertight) or 1 (moller_trumbore)");
         if (sphere_test < 0 || sphere_test > 2) fail("sphere_test must be 0 (robust), 1 (algebraic) or 2 (geometric)");
         if (offset < 0 || offset > 3) fail("offset must be 0 (error_bounds), 1 (ulp), 2 (fixed) or 3 (mitsuba)");
@@ -284,7 +287,7 @@ public:
 
         {
             nb::gil_scoped_release release;  // the BVH build is pure C++
-            tracer_ = std::make_unique<Tracer<Real>>(s, opt);
+            tracer_ = std::make_unique<Tracer<Real>>(s, opt, two_level || reuse, reuse ? reuse->tracer_.get() : nullptr);
             shader_ = std::make_unique<Shader<Real>>(*tracer_, v);
         }
         threads_ = threads;
@@ -409,18 +412,33 @@ public:
                               to_numpy(nrm, {n, 3}), to_numpy(obj, {n}), to_numpy(mat, {n}), cd);
     }
 
+    // Single-level: the BVH's figures. Two-level: nodes, leaves, primitives summed over the
+    // BLASes, max_leaf_size over them, depth = top-level depth + deepest BLAS; plus blas_count,
+    // tlas_nodes and the reuse counters blas_built / blas_reused (both levels report them).
     nb::dict bvh_info() const {
-        const Bvh &b = tracer_->bvh();
-        size_t leaves = 0, max_leaf = 0;
-        for (const BvhNode &n : b.nodes)
-            if (n.count) { ++leaves; max_leaf = std::max<size_t>(max_leaf, n.count); }
+        const Tracer<Real> &t = *tracer_;
+        size_t nodes = 0, leaves = 0, max_leaf = 0, prims = 0;
+        int depth = 0;
+        for (size_t i = 0; i < t.num_blas(); ++i) {
+            const Bvh &b = t.blas(i);
+            for (const BvhNode &n : b.nodes)
+                if (n.count) { ++leaves; max_leaf = std::max<size_t>(max_leaf, n.count); }
+            nodes += b.nodes.size();
+            prims += b.order.size();
+            depth = std::max(depth, b.depth);
+        }
         nb::dict d;
-        d["nodes"] = b.nodes.size();
+        d["nodes"] = nodes;
         d["leaves"] = leaves;
-        d["depth"] = b.depth;
+        d["depth"] = t.two_level() ? depth + t.tlas().depth : depth;
         d["max_leaf_size"] = max_leaf;
-        d["primitives"] = b.order.size();
+        d["primitives"] = prims;
         d["node_bytes"] = sizeof(BvhNode);
+        d["two_level"] = t.two_level();
+        d["blas_count"] = t.num_blas();
+        d["tlas_nodes"] = t.tlas().nodes.size();
+        d["blas_built"] = t.blas_built();
+        d["blas_reused"] = t.blas_reused();
         return d;
     }
 
@@ -457,8 +475,9 @@ nb::ndarray<nb::numpy, Real> py_offset(const AnyArray &p, const AnyArray &p_err,
 template <typename Real>
 void bind_tracer(nb::module_ &m, const char *name) {
     nb::class_<PyTracer<Real>>(m, name)
-        .def(nb::init<const nb::dict &, int, int, int, double, int>(), nb::arg("arrays"), nb::arg("triangle_test"),
-             nb::arg("sphere_test"), nb::arg("offset"), nb::arg("fixed_epsilon"), nb::arg("threads"))
+        .def(nb::init<const nb::dict &, int, int, int, double, int, bool, const PyTracer<Real> *>(), nb::arg("arrays"),
+             nb::arg("triangle_test"), nb::arg("sphere_test"), nb::arg("offset"), nb::arg("fixed_epsilon"),
+             nb::arg("threads"), nb::arg("two_level") = false, nb::arg("reuse").none() = nb::none())
         .def("intersect", &PyTracer<Real>::intersect, nb::arg("origins"), nb::arg("directions"), nb::arg("tmin"),
              nb::arg("tmax"), nb::arg("mask"))
         .def("intersect_ids", &PyTracer<Real>::intersect_ids, nb::arg("origins"), nb::arg("directions"), nb::arg("tmin"),

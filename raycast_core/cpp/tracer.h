@@ -7,7 +7,7 @@
 // Every leaf starts at a slot that is a multiple of 4 (padding slots between leaves), so the
 // float32 tracer also keeps slots [4p, 4p + 4) as one SoA packet (TriPack4) and its watertight
 // closest/any-hit queries test 4 triangles per SSE pass when every primitive is visible to the
-// query (bvh_.uniform_vis & mask); results are the scalar test's (see test_pack).
+// query (the BLAS's bvh.uniform_vis & mask); results are the scalar test's (see test_pack).
 //
 // Closest hit: the smallest t with tmin < t < tmax over all primitives visible to the query mask
 // (object_visibility & mask != 0); equal t are broken by the smallest prim_id, so the answer does
@@ -15,9 +15,21 @@
 // hit at t is next_float_up(t) (tests accept t < limit strictly) and `accept` compares ids.
 // Invalid rays (ray.h) miss without traversal. Triangles degenerate in Real (zero cross product
 // after conversion) are left out of the BVH.
+//
+// Two-level tracers (two_level = true): one bottom-level BVH (Blas) per maximal run of
+// consecutive triangles (then spheres) of one object, in world space (no instance transforms:
+// the same slot data and tests as the single BVH), and a top-level BVH (tlas_) over the BLAS
+// root boxes whose leaves are BLASes; the closest hit keeps the same (t, id) rule across BLASes
+// (slot ids are local, global id = blas_base_ + slot id), so results are bit-identical to the
+// single-level tracer. BLASes are shared (shared_ptr) with a previous two-level tracer when the
+// run's Real-precision geometry is bit-identical (hash, then memcmp). The single-level tracer is
+// one Blas with global ids (base 0) and no top level.
 #pragma once
 
+#include <cstring>
+#include <memory>
 #include <stdexcept>
+#include <unordered_map>
 #include <vector>
 
 #include "bvh.h"
@@ -56,6 +68,7 @@ struct HitRecord {
     int32_t prim = -1;
     Real b0 = 0, b1 = 0, b2 = 0;
     uint32_t slot = UINT32_MAX;  // BVH slot of a triangle or sphere hit (tracer-internal)
+    uint32_t blas = 0;           // the bottom-level BVH of that slot (tracer-internal)
 };
 
 // What the shader and the Hits arrays need about a hit.
@@ -67,8 +80,38 @@ struct SurfaceHit {
 
 template <typename Real>
 class Tracer {
+#if RC_BVH_SSE
+    // Slots [4p, 4p + 4) as SoA: v[3 * vertex + axis][lane]; id -1 for a sphere or padding lane.
+    struct alignas(16) TriPack4 {
+        float v[9][4];
+        int32_t id[4];
+    };
+#endif
+    // One bottom-level BVH and its slot data. Slot ids are local: the global id is
+    // blas_base_[b] + slot id; ids below tri_end are triangles, the others spheres.
+    struct Blas {
+        Bvh bvh;
+        size_t tri_end = 0;
+        std::vector<Real> slot_geom;
+        std::vector<int32_t> slot_id;
+        std::vector<uint8_t> slot_vis;
+#if RC_BVH_SSE
+        std::vector<TriPack4> packs;  // float32 tracers only
+#endif
+        // Two-level reuse key: the run's input geometry in Real (9 per triangle: p0 p1 p2;
+        // 4 per sphere: c r), compared bit for bit; hash of it and the kind.
+        bool spheres = false;
+        std::vector<Real> key;
+        uint64_t hash = 0;
+    };
+
+
 public:
-    Tracer(const SceneView &s, const TracerOptions &opt) : opt_(opt), T_(s.T), S_(s.S), P_(s.P) {
+    // two_level: one bottom-level BVH (BLAS) per run of primitives of one object (triangles and
+    // spheres apart) plus a top-level BVH over their bounds; reuse (two-level tracers of the same
+    // precision only): BLASes whose run geometry is bit-identical to one of reuse's are shared.
+    Tracer(const SceneView &s, const TracerOptions &opt, bool two_level = false, const Tracer *reuse = nullptr)
+        : opt_(opt), T_(s.T), S_(s.S), P_(s.P), two_level_(two_level) {
         pos_.resize(3 * s.V);
         for (size_t i = 0; i < 3 * s.V; ++i) pos_[i] = Real(s.positions[i]);
         tris_.assign(s.triangles, s.triangles + 3 * s.T);
@@ -92,96 +135,39 @@ public:
         // D = -n.q from the float64 scene data, rounded once to Real (as the reference does).
         for (size_t i = 0; i < s.P; ++i) pD_[i] = Real(-dot(load3<double>(s.plane_normal + 3 * i), load3<double>(s.plane_point + 3 * i)));
 
-        // Bounded primitives for the BVH (boxes of the Real-precision data, in double).
-        std::vector<BBoxD> boxes;
-        std::vector<uint8_t> bvis;
-        std::vector<int32_t> ids;
-        boxes.reserve(s.T + s.S);
-        for (size_t i = 0; i < s.T; ++i) {
-            const Vec3<Real> p0 = vertex(i, 0), p1 = vertex(i, 1), p2 = vertex(i, 2);
-            const Vec3<Real> c = cross(p1 - p0, p2 - p0);
-            if (c.x == 0 && c.y == 0 && c.z == 0) continue;  // degenerate in Real: never hit
-            BBoxD b;
-            for (const Vec3<Real> &p : {p0, p1, p2}) {
-                const double q[3] = {double(p.x), double(p.y), double(p.z)};
-                b.grow(q);
+        if (!two_level) {
+            // Single level: one BVH over every bounded primitive (global ids, base 0).
+            std::vector<BBoxD> boxes;
+            std::vector<uint8_t> bvis;
+            std::vector<int32_t> ids;
+            std::vector<Real> geom;
+            boxes.reserve(s.T + s.S);
+            for (size_t i = 0; i < s.T; ++i)
+                if (add_triangle(i, boxes, geom)) { bvis.push_back(vis_[i]); ids.push_back(int32_t(i)); }
+            for (size_t i = 0; i < s.S; ++i) {
+                add_sphere(i, boxes, geom);
+                bvis.push_back(vis_[T_ + i]);
+                ids.push_back(int32_t(T_ + i));
             }
-            boxes.push_back(b);
-            bvis.push_back(vis_[i]);
-            ids.push_back(int32_t(i));
+            auto b = std::make_shared<Blas>();
+            build_blas(*b, boxes, bvis, ids, geom, T_);
+            blases_.push_back(std::move(b));
+            blas_base_.push_back(0);
+            blas_vis_.push_back(0xFF);
+            ++built_;
+        } else {
+            build_two_level(s, reuse);
         }
-        for (size_t i = 0; i < s.S; ++i) {
-            BBoxD b;
-            for (int k = 0; k < 3; ++k) {
-                b.lo[k] = double(sc_[3 * i + k]) - double(sr_[i]);
-                b.hi[k] = double(sc_[3 * i + k]) + double(sr_[i]);
-            }
-            boxes.push_back(b);
-            bvis.push_back(vis_[T_ + i]);
-            ids.push_back(int32_t(T_ + i));
-        }
-        bvh_ = build_bvh(boxes, bvis, resolve_threads(opt.threads), std::is_same_v<Real, float> && cpu_has_avx2(),
-                         std::is_same_v<Real, float> && RC_BVH_SSE ? kLeafCostPacked : kLeafCostScalar);
-        // Slot renumbering (float32 with SSE only): every leaf starts at a multiple of 4 (its last group padded with empty
-        // slots), so slots [4p, 4p + 4) are triangle packet p (TriPack4) and a leaf's packets are
-        // first / 4 .. (first + count + 3) / 4 with no lookup. Only the leaf refs of the wide nodes
-        // change; bvh_.order (build order) is kept as built.
-        std::vector<uint32_t> old_slot;  // per new slot: build slot, or UINT32_MAX (padding)
-        old_slot.reserve(bvh_.order.size() + bvh_.order.size() / 2 + 4);
-        auto renumber = [&](auto &wide_nodes, int W) {
-            for (auto &n : wide_nodes)
-                for (int c = 0; c < W; ++c) {
-                    if (!n.count[c]) continue;
-                    const uint32_t old = n.ref[c];
-                    n.ref[c] = uint32_t(old_slot.size());
-                    for (uint32_t j = 0; j < n.count[c]; ++j) old_slot.push_back(old + j);
-                    while (old_slot.size() % 4) old_slot.push_back(UINT32_MAX);
-                }
-        };
-        constexpr bool packed = std::is_same_v<Real, float> && RC_BVH_SSE;
-        if (packed) {
-            renumber(bvh_.wide, 4);
-            renumber(bvh_.wide8, 8);
-        } else {  // float64 / no SSE: no packets, the build's slot order unchanged
-            for (uint32_t k = 0; k < uint32_t(bvh_.order.size()); ++k) old_slot.push_back(k);
-        }
-        const size_t nslot = old_slot.size();
-        slot_geom_.assign(9 * nslot, Real(0));
-        slot_id_.assign(nslot, -1);
-        slot_vis_.assign(nslot, 0);
-        for (size_t s2 = 0; s2 < nslot; ++s2) {
-            if (old_slot[s2] == UINT32_MAX) continue;
-            const int32_t id = ids[bvh_.order[old_slot[s2]]];
-            slot_id_[s2] = id;
-            slot_vis_[s2] = vis_[id];
-            Real *g = &slot_geom_[9 * s2];
-            if (size_t(id) < T_) {
-                for (int c = 0; c < 3; ++c) {
-                    const Vec3<Real> p = vertex(size_t(id), c);
-                    g[3 * c] = p.x; g[3 * c + 1] = p.y; g[3 * c + 2] = p.z;
-                }
-            } else {
-                const size_t k = size_t(id) - T_;
-                g[0] = sc_[3 * k]; g[1] = sc_[3 * k + 1]; g[2] = sc_[3 * k + 2]; g[3] = sr_[k];
-            }
-        }
-#if RC_BVH_SSE
-        if constexpr (std::is_same_v<Real, float>) {
-            packs_.resize(nslot / 4);
-            for (size_t s2 = 0; s2 < nslot; ++s2) {
-                TriPack4 &pk = packs_[s2 / 4];
-                const int l = int(s2 % 4);
-                const bool tri = slot_id_[s2] >= 0 && size_t(slot_id_[s2]) < T_;
-                pk.id[l] = tri ? slot_id_[s2] : -1;
-                // Spheres and padding: NaN vertices, whose t is NaN and never inside (tmin, limit).
-                for (int i = 0; i < 9; ++i) pk.v[i][l] = tri ? slot_geom_[9 * s2 + size_t(i)] : std::numeric_limits<float>::quiet_NaN();
-            }
-        }
-#endif
     }
 
     const TracerOptions &options() const { return opt_; }
-    const Bvh &bvh() const { return bvh_; }
+    const Bvh &bvh() const { return blases_[0]->bvh; }  // single-level tracers: the BVH
+    bool two_level() const { return two_level_; }
+    const Bvh &tlas() const { return tlas_; }
+    size_t num_blas() const { return blases_.size(); }
+    const Bvh &blas(size_t i) const { return blases_[i]->bvh; }
+    size_t blas_built() const { return built_; }
+    size_t blas_reused() const { return reused_; }
     size_t num_primitives() const { return T_ + S_ + P_; }
     int32_t material_of(int32_t prim) const { return material_[size_t(prim)]; }
 
@@ -203,6 +189,7 @@ public:
         const size_t id = size_t(rec.prim);
         h.object = object_[id];
         h.material = material_[id];
+        const Blas &B = *blases_[rec.blas];
         if (id < T_) {
             // The vertices from the hit's slot (rec.slot, set for every triangle hit): the same
             // Real values as vertex(id, c), without the index -> vertex cache misses; the float32
@@ -210,12 +197,12 @@ public:
             Vec3<Real> v[3];
 #if RC_BVH_SSE
             if constexpr (std::is_same_v<Real, float>) {
-                const TriPack4 &pk = packs_[rec.slot / 4];
+                const TriPack4 &pk = B.packs[rec.slot / 4];
                 const unsigned l = rec.slot % 4;
                 for (int c = 0; c < 3; ++c) v[c] = {pk.v[3 * c][l], pk.v[3 * c + 1][l], pk.v[3 * c + 2][l]};
             } else
 #endif
-            for (int c = 0; c < 3; ++c) v[c] = load3<Real>(&slot_geom_[9 * size_t(rec.slot) + 3 * size_t(c)]);
+            for (int c = 0; c < 3; ++c) v[c] = load3<Real>(&B.slot_geom[9 * size_t(rec.slot) + 3 * size_t(c)]);
             triangle_hit_point(v[0], v[1], v[2], rec.b0, rec.b1, rec.b2, h.p, h.p_err, h.ng);
             const float *n = &cn_[9 * id];
             const Vec3<Real> ns = rec.b0 * load3<Real>(n) + rec.b1 * load3<Real>(n + 3) + rec.b2 * load3<Real>(n + 6);
@@ -239,11 +226,19 @@ private:
     }
 
     // Tests slot s; on a hit inside (tmin, limit) returns true with t and barycentrics.
+    // A BLAS's slot arrays as plain pointers (loaded once per BLAS visit, not per slot).
+    struct Slots {
+        const Real *geom;
+        const int32_t *id;
+        const uint8_t *vis;
+        size_t tri_end;
+        explicit Slots(const Blas &B) : geom(B.slot_geom.data()), id(B.slot_id.data()), vis(B.slot_vis.data()), tri_end(B.tri_end) {}
+    };
     template <TriangleTest TT>
-    bool test_slot(size_t s, const RayPre<Real> &r, const WatertightRay<Real> &wr, Real limit,
+    bool test_slot(const Slots &B, size_t s, const RayPre<Real> &r, const WatertightRay<Real> &wr, Real limit,
                    TriHit<Real> &h) const {
-        const Real *g = &slot_geom_[9 * s];
-        if (size_t(slot_id_[s]) < T_) {
+        const Real *g = B.geom + 9 * s;
+        if (size_t(B.id[s]) < B.tri_end) {
             if constexpr (TT == TriangleTest::watertight)
                 return intersect_triangle_watertight(wr, g, r.tmin, limit, h);
             else
@@ -275,8 +270,8 @@ private:
         return _mm_movelh_ps(_mm_cvtpd_ps(lo), _mm_cvtpd_ps(hi));
     }
     template <typename Hit>
-    bool test_pack(size_t p, const PackRay &pr, float limit, Hit &&hit) const {
-        const TriPack4 &pk = packs_[p];
+    bool test_pack(const Blas &B, size_t p, const PackRay &pr, float limit, Hit &&hit) const {
+        const TriPack4 &pk = B.packs[p];
         const __m128 az = _mm_sub_ps(_mm_load_ps(pk.v[pr.kz]), pr.oz);
         const __m128 bz = _mm_sub_ps(_mm_load_ps(pk.v[3 + pr.kz]), pr.oz);
         const __m128 cz = _mm_sub_ps(_mm_load_ps(pk.v[6 + pr.kz]), pr.oz);
@@ -337,48 +332,62 @@ private:
     }
 #endif
 
+    // kTwo: the two-level traversal (a separate instantiation, so that the single-level one is
+    // the same code as without the top level).
     template <TriangleTest TT>
     HitRecord<Real> closest(const Ray<Real> &ray, unsigned mask) const {
+        return two_level_ ? closest_impl<TT, true>(ray, mask) : closest_impl<TT, false>(ray, mask);
+    }
+    template <TriangleTest TT, bool kTwo>
+    HitRecord<Real> closest_impl(const Ray<Real> &ray, unsigned mask) const {
         HitRecord<Real> best;
         if (!ray.valid()) return best;
         const RayPre<Real> r(ray);
         const WatertightRay<Real> wr(ray.o, ray.d);
         Real limit = ray.tmax;
-        auto accept = [&](Real t, int32_t id, Real b0, Real b1, Real b2, uint32_t slot = UINT32_MAX) {
+        auto accept = [&](Real t, int32_t id, Real b0, Real b1, Real b2, uint32_t slot = UINT32_MAX, uint32_t bi = 0) {
             if (t < best.t || (t == best.t && id < best.prim)) {
-                best = {t, id, b0, b1, b2, slot};
+                best.t = t; best.prim = id; best.b0 = b0; best.b1 = b1; best.b2 = b2; best.slot = slot; best.blas = bi;
                 limit = next_float_up(t);
             }
         };
+        auto visit = [&](size_t bi) {
+            const Blas &B = *blases_[bi];
+            const int32_t base = blas_base_[bi];
 #if RC_BVH_SSE
-        // float32 watertight, every primitive visible: 4 triangles per test (same results; the
-        // order in which hits are offered does not matter, accept keeps the smallest (t, id)).
-        if constexpr (std::is_same_v<Real, float> && TT == TriangleTest::watertight) {
-            if (bvh_.uniform_vis & mask) {
-                const PackRay pr(wr, r.tmin);
-                auto hit = [&](float t, int32_t id, float b0, float b1, float b2, uint32_t slot) {
-                    accept(t, id, b0, b1, b2, slot);
+            // float32 watertight, every primitive of the BLAS visible: 4 triangles per test (same
+            // results; the order in which hits are offered does not matter, accept keeps the
+            // smallest (t, id)).
+            if constexpr (std::is_same_v<Real, float> && TT == TriangleTest::watertight) {
+                if (B.bvh.uniform_vis & mask) {
+                    const PackRay pr(wr, r.tmin);
+                    auto hit = [&](float t, int32_t id, float b0, float b1, float b2, uint32_t slot) {
+                        accept(t, base + id, b0, b1, b2, slot, uint32_t(bi));
+                        return false;
+                    };
+                    bvh_traverse(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) {
+                        for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
+                            test_pack(B, p, pr, limit, hit);
+                        if (S_) spheres_in_leaf(B, first, count, r, limit, [&](Real t, int32_t id) { accept(t, base + id, 0, 0, 0, UINT32_MAX, uint32_t(bi)); return false; });
+                        return false;
+                    });
                     return false;
-                };
-                bvh_traverse(bvh_, r, mask, limit, [&](uint32_t first, unsigned count) {
-                    for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
-                        test_pack(p, pr, limit, hit);
-                    if (S_) spheres_in_leaf(first, count, r, limit, [&](Real t, int32_t id) { accept(t, id, 0, 0, 0); return false; });
-                    return false;
-                });
-                planes_closest(ray, mask, limit, accept);
-                return best;
+                }
             }
-        }
 #endif
-        bvh_traverse(bvh_, r, mask, limit, [&](uint32_t first, unsigned count) {
-            for (size_t s = first; s < size_t(first) + count; ++s) {
-                if (!(slot_vis_[s] & mask)) continue;
-                TriHit<Real> h;
-                if (test_slot<TT>(s, r, wr, limit, h)) accept(h.t, slot_id_[s], h.b0, h.b1, h.b2, uint32_t(s));
-            }
+            const Slots S(B);
+            bvh_traverse(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) {
+                for (size_t s = first; s < size_t(first) + count; ++s) {
+                    if (!(S.vis[s] & mask)) continue;
+                    TriHit<Real> h;
+                    if (test_slot<TT>(S, s, r, wr, limit, h)) accept(h.t, base + S.id[s], h.b0, h.b1, h.b2, uint32_t(s), uint32_t(bi));
+                }
+                return false;
+            });
             return false;
-        });
+        };
+        if constexpr (kTwo) each_blas(r, mask, limit, visit);
+        else visit(0);
         planes_closest(ray, mask, limit, accept);
         return best;
     }
@@ -396,12 +405,12 @@ private:
 
     // The sphere slots of a leaf (all visible: the uniform-visibility path); hit(t, id) -> stop.
     template <typename Hit>
-    bool spheres_in_leaf(uint32_t first, unsigned count, const RayPre<Real> &r, const Real &limit, Hit &&hit) const {
+    bool spheres_in_leaf(const Blas &B, uint32_t first, unsigned count, const RayPre<Real> &r, const Real &limit, Hit &&hit) const {
         for (size_t s = first; s < size_t(first) + count; ++s) {
-            if (size_t(slot_id_[s]) < T_) continue;
-            const Real *g = &slot_geom_[9 * s];
+            if (size_t(B.slot_id[s]) < B.tri_end) continue;
+            const Real *g = &B.slot_geom[9 * s];
             Real t;
-            if (intersect_sphere(opt_.sphere_test, r.o, r.d, load3<Real>(g), g[3], r.tmin, limit, t) && hit(t, slot_id_[s]))
+            if (intersect_sphere(opt_.sphere_test, r.o, r.d, load3<Real>(g), g[3], r.tmin, limit, t) && hit(t, B.slot_id[s]))
                 return true;
         }
         return false;
@@ -409,6 +418,10 @@ private:
 
     template <TriangleTest TT>
     bool any(const Ray<Real> &ray, unsigned mask) const {
+        return two_level_ ? any_impl<TT, true>(ray, mask) : any_impl<TT, false>(ray, mask);
+    }
+    template <TriangleTest TT, bool kTwo>
+    bool any_impl(const Ray<Real> &ray, unsigned mask) const {
         if (!ray.valid()) return false;
         const RayPre<Real> r(ray);
         for (size_t k = 0; k < P_; ++k) {
@@ -419,23 +432,43 @@ private:
         }
         const WatertightRay<Real> wr(ray.o, ray.d);
         const Real limit = ray.tmax;
+        auto visit = [&](size_t bi) {
+            const Blas &B = *blases_[bi];
 #if RC_BVH_SSE
-        if constexpr (std::is_same_v<Real, float> && TT == TriangleTest::watertight) {
-            if (bvh_.uniform_vis & mask) {
-                const PackRay pr(wr, r.tmin);
-                auto hit = [](float, int32_t, float, float, float, uint32_t) { return true; };
-                return bvh_traverse(bvh_, r, mask, limit, [&](uint32_t first, unsigned count) {
-                    for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
-                        if (test_pack(p, pr, limit, hit)) return true;
-                    return S_ && spheres_in_leaf(first, count, r, limit, [](Real, int32_t) { return true; });
-                });
+            if constexpr (std::is_same_v<Real, float> && TT == TriangleTest::watertight) {
+                if (B.bvh.uniform_vis & mask) {
+                    const PackRay pr(wr, r.tmin);
+                    auto hit = [](float, int32_t, float, float, float, uint32_t) { return true; };
+                    return bvh_traverse(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) {
+                        for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
+                            if (test_pack(B, p, pr, limit, hit)) return true;
+                        return S_ && spheres_in_leaf(B, first, count, r, limit, [](Real, int32_t) { return true; });
+                    });
+                }
             }
-        }
 #endif
-        return bvh_traverse(bvh_, r, mask, limit, [&](uint32_t first, unsigned count) {
-            for (size_t s = first; s < size_t(first) + count; ++s) {
-                TriHit<Real> h;
-                if ((slot_vis_[s] & mask) && test_slot<TT>(s, r, wr, limit, h)) return true;
+            const Slots S(B);
+            return bvh_traverse(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) {
+                for (size_t s = first; s < size_t(first) + count; ++s) {
+                    TriHit<Real> h;
+                    if ((S.vis[s] & mask) && test_slot<TT>(S, s, r, wr, limit, h)) return true;
+                }
+                return false;
+            });
+        };
+        if constexpr (kTwo) return each_blas(r, mask, limit, visit);
+        else return visit(0);
+    }
+
+    // Calls f(blas index) for every BLAS the ray may reach (f returns true to stop): the single
+    // BLAS, or the two-level tracer's BLASes whose bounds the ray enters in [tmin, limit] and whose
+    // object is visible to mask (a top-level traversal with the same box tests as bvh.h's).
+    template <typename F>
+    bool each_blas(const RayPre<Real> &r, unsigned mask, const Real &limit, F &&f) const {
+        return bvh_traverse(tlas_, r, mask, limit, [&](uint32_t first, unsigned count) {
+            for (uint32_t s = first; s < first + count; ++s) {
+                const uint32_t bi = tlas_ids_[tlas_.order[s]];
+                if ((blas_vis_[bi] & mask) && f(size_t(bi))) return true;
             }
             return false;
         });
@@ -449,18 +482,194 @@ private:
     std::vector<int32_t> material_, object_;
     std::vector<uint8_t> vis_;
     std::vector<Real> sc_, sr_, pq_, pn_, pD_;
-    Bvh bvh_;
-    std::vector<Real> slot_geom_;
-    std::vector<int32_t> slot_id_;
-    std::vector<uint8_t> slot_vis_;
+    // Appends triangle i's box and slot geometry (9 Reals) unless it is degenerate in Real.
+    bool add_triangle(size_t i, std::vector<BBoxD> &boxes, std::vector<Real> &geom) const {
+        const Vec3<Real> p0 = vertex(i, 0), p1 = vertex(i, 1), p2 = vertex(i, 2);
+        const Vec3<Real> c = cross(p1 - p0, p2 - p0);
+        if (c.x == 0 && c.y == 0 && c.z == 0) return false;  // degenerate in Real: never hit
+        BBoxD b;
+        for (const Vec3<Real> &p : {p0, p1, p2}) {
+            const double q[3] = {double(p.x), double(p.y), double(p.z)};
+            b.grow(q);
+            geom.push_back(p.x); geom.push_back(p.y); geom.push_back(p.z);
+        }
+        boxes.push_back(b);
+        return true;
+    }
+    void add_sphere(size_t i, std::vector<BBoxD> &boxes, std::vector<Real> &geom) const {
+        BBoxD b;
+        for (int k = 0; k < 3; ++k) {
+            b.lo[k] = double(sc_[3 * i + k]) - double(sr_[i]);
+            b.hi[k] = double(sc_[3 * i + k]) + double(sr_[i]);
+        }
+        boxes.push_back(b);
+        for (int k = 0; k < 3; ++k) geom.push_back(sc_[3 * i + k]);
+        geom.push_back(sr_[i]);
+        for (int k = 0; k < 5; ++k) geom.push_back(Real(0));
+    }
+
+    // Builds B's BVH over boxes (bvis, local ids, 9 geometry Reals per box) and its slot data.
+    void build_blas(Blas &B, const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &bvis,
+                    const std::vector<int32_t> &ids, const std::vector<Real> &geom, size_t tri_end) const {
+        B.tri_end = tri_end;
+        B.bvh = build_bvh(boxes, bvis, resolve_threads(opt_.threads), std::is_same_v<Real, float> && cpu_has_avx2(),
+                          std::is_same_v<Real, float> && RC_BVH_SSE ? kLeafCostPacked : kLeafCostScalar);
+        Bvh &bvh = B.bvh;
+        // Slot renumbering (float32 with SSE only): every leaf starts at a multiple of 4 (its last group padded with empty
+        // slots), so slots [4p, 4p + 4) are triangle packet p (TriPack4) and a leaf's packets are
+        // first / 4 .. (first + count + 3) / 4 with no lookup. Only the leaf refs of the wide nodes
+        // change; bvh.order (build order) is kept as built.
+        std::vector<uint32_t> old_slot;  // per new slot: build slot, or UINT32_MAX (padding)
+        old_slot.reserve(bvh.order.size() + bvh.order.size() / 2 + 4);
+        auto renumber = [&](auto &wide_nodes, int W) {
+            for (auto &n : wide_nodes)
+                for (int c = 0; c < W; ++c) {
+                    if (!n.count[c]) continue;
+                    const uint32_t old = n.ref[c];
+                    n.ref[c] = uint32_t(old_slot.size());
+                    for (uint32_t j = 0; j < n.count[c]; ++j) old_slot.push_back(old + j);
+                    while (old_slot.size() % 4) old_slot.push_back(UINT32_MAX);
+                }
+        };
+        constexpr bool packed = std::is_same_v<Real, float> && RC_BVH_SSE;
+        if (packed) {
+            renumber(bvh.wide, 4);
+            renumber(bvh.wide8, 8);
+        } else {  // float64 / no SSE: no packets, the build's slot order unchanged
+            for (uint32_t k = 0; k < uint32_t(bvh.order.size()); ++k) old_slot.push_back(k);
+        }
+        const size_t nslot = old_slot.size();
+        B.slot_geom.assign(9 * nslot, Real(0));
+        B.slot_id.assign(nslot, -1);
+        B.slot_vis.assign(nslot, 0);
+        for (size_t s2 = 0; s2 < nslot; ++s2) {
+            if (old_slot[s2] == UINT32_MAX) continue;
+            const uint32_t k = bvh.order[old_slot[s2]];
+            B.slot_id[s2] = ids[k];
+            B.slot_vis[s2] = bvis[k];
+            std::copy(&geom[9 * size_t(k)], &geom[9 * size_t(k)] + 9, &B.slot_geom[9 * s2]);
+        }
 #if RC_BVH_SSE
-    // Slots [4p, 4p + 4) as SoA: v[3 * vertex + axis][lane]; id -1 for a sphere or padding lane.
-    struct alignas(16) TriPack4 {
-        float v[9][4];
-        int32_t id[4];
-    };
-    std::vector<TriPack4> packs_;  // float32 tracers only
+        if constexpr (std::is_same_v<Real, float>) {
+            B.packs.resize(nslot / 4);
+            for (size_t s2 = 0; s2 < nslot; ++s2) {
+                TriPack4 &pk = B.packs[s2 / 4];
+                const int l = int(s2 % 4);
+                const bool tri = B.slot_id[s2] >= 0 && size_t(B.slot_id[s2]) < tri_end;
+                pk.id[l] = tri ? B.slot_id[s2] : -1;
+                // Spheres and padding: NaN vertices, whose t is NaN and never inside (tmin, limit).
+                for (int i = 0; i < 9; ++i) pk.v[i][l] = tri ? B.slot_geom[9 * s2 + size_t(i)] : std::numeric_limits<float>::quiet_NaN();
+            }
+        }
 #endif
+    }
+
+    static uint64_t hash_key(const std::vector<Real> &key, bool spheres) {
+        uint64_t h = 0x9E3779B97F4A7C15ull ^ (spheres ? 0xA5A5u : 0x5A5Au) ^ uint64_t(key.size());
+        const unsigned char *p = reinterpret_cast<const unsigned char *>(key.data());
+        const size_t nb = key.size() * sizeof(Real);
+        size_t i = 0;
+        for (; i + 8 <= nb; i += 8) {
+            uint64_t w;
+            std::memcpy(&w, p + i, 8);
+            h = (h ^ w) * 0xff51afd7ed558ccdull;
+            h ^= h >> 29;
+        }
+        for (; i < nb; ++i) h = (h ^ p[i]) * 0x100000001b3ull;
+        return h;
+    }
+
+    // Two-level build: a BLAS per maximal run of consecutive triangles (then spheres) of one object,
+    // shared with `prev` when its key is bit-identical, and the top-level BVH over their root boxes.
+    void build_two_level(const SceneView &s, const Tracer *prev) {
+        std::unordered_multimap<uint64_t, size_t> old;
+        if (prev && prev->two_level_)
+            for (size_t i = 0; i < prev->blases_.size(); ++i) old.emplace(prev->blases_[i]->hash, i);
+        auto add_run = [&](bool spheres, size_t b0, size_t b1) {
+            std::vector<Real> key;
+            if (!spheres) {
+                key.reserve(9 * (b1 - b0));
+                for (size_t i = b0; i < b1; ++i)
+                    for (int c = 0; c < 3; ++c) {
+                        const Vec3<Real> p = vertex(i, c);
+                        key.push_back(p.x); key.push_back(p.y); key.push_back(p.z);
+                    }
+            } else {
+                key.reserve(4 * (b1 - b0));
+                for (size_t i = b0; i < b1; ++i) {
+                    for (int k = 0; k < 3; ++k) key.push_back(sc_[3 * i + k]);
+                    key.push_back(sr_[i]);
+                }
+            }
+            const uint64_t h = hash_key(key, spheres);
+            std::shared_ptr<const Blas> found;
+            for (auto [it, e] = old.equal_range(h); it != e && !found; ++it) {
+                const auto &cand = prev->blases_[it->second];
+                if (cand->spheres == spheres && cand->key.size() == key.size() &&
+                    std::memcmp(cand->key.data(), key.data(), key.size() * sizeof(Real)) == 0)
+                    found = cand;
+            }
+            const size_t base = spheres ? T_ + b0 : b0;
+            if (found) {
+                ++reused_;
+            } else {
+                std::vector<BBoxD> boxes;
+                std::vector<int32_t> ids;
+                std::vector<Real> geom;
+                for (size_t i = b0; i < b1; ++i) {
+                    if (spheres) add_sphere(i, boxes, geom);
+                    else if (!add_triangle(i, boxes, geom)) continue;
+                    ids.push_back(int32_t(i - b0));
+                }
+                const std::vector<uint8_t> bvis(boxes.size(), uint8_t(0xFF));
+                auto B = std::make_shared<Blas>();
+                build_blas(*B, boxes, bvis, ids, geom, spheres ? 0 : SIZE_MAX);
+                B->spheres = spheres;
+                B->key = std::move(key);
+                B->hash = h;
+                found = std::move(B);
+                ++built_;
+            }
+            blases_.push_back(std::move(found));
+            blas_base_.push_back(int32_t(base));
+            blas_vis_.push_back(vis_[base]);
+        };
+        for (size_t i = 0; i < s.T;) {
+            size_t j = i + 1;
+            while (j < s.T && s.tri_object[j] == s.tri_object[i]) ++j;
+            add_run(false, i, j);
+            i = j;
+        }
+        for (size_t i = 0; i < s.S;) {
+            size_t j = i + 1;
+            while (j < s.S && s.sphere_object[j] == s.sphere_object[i]) ++j;
+            add_run(true, i, j);
+            i = j;
+        }
+        std::vector<BBoxD> boxes;
+        std::vector<uint8_t> bvis;
+        for (size_t b = 0; b < blases_.size(); ++b) {
+            const Bvh &bv = blases_[b]->bvh;
+            if (bv.nodes.empty()) continue;
+            BBoxD box;
+            for (int k = 0; k < 3; ++k) {
+                box.lo[k] = double(bv.nodes[0].box.lo[k]);
+                box.hi[k] = double(bv.nodes[0].box.hi[k]);
+            }
+            boxes.push_back(box);
+            bvis.push_back(blas_vis_[b]);
+            tlas_ids_.push_back(uint32_t(b));
+        }
+        tlas_ = build_bvh(boxes, bvis, 1, std::is_same_v<Real, float> && cpu_has_avx2(), kLeafCostScalar);
+    }
+
+    bool two_level_ = false;
+    std::vector<std::shared_ptr<const Blas>> blases_;
+    std::vector<int32_t> blas_base_;   // per BLAS: global id of its local id 0
+    std::vector<uint8_t> blas_vis_;    // per BLAS: visibility of its object (0xFF single-level)
+    Bvh tlas_;                         // two-level: over the BLAS root boxes; order -> tlas_ids_
+    std::vector<uint32_t> tlas_ids_;
+    size_t built_ = 0, reused_ = 0;
 };
 
 }  // namespace rc
