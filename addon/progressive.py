@@ -51,6 +51,11 @@ class ProgressiveRender:
         self.latest = None
         self.error = None
         self.history: list = []          # (generation, label, seconds) of completed passes
+        # Two-level tracer of the last pass: the next pass/render shares its bottom-level BVHs of
+        # unchanged objects (raycast_core.render(reuse=...)); reuse_log: per pass (generation,
+        # label, build seconds, tracer.stats()) when the C++ backend reports them.
+        self.last_tracer = None
+        self.reuse_log: list = []
         self._gen = 0
         self._serial = 0
         self._lock = threading.Lock()
@@ -135,7 +140,13 @@ class ProgressiveRender:
                         last[0] = now
 
                 rr = raycast_core.render(scene, cam, settings.with_(samples=spp), on_tile=on_tile,
-                                         should_cancel=lambda: self._stale(gen))
+                                         should_cancel=lambda: self._stale(gen),
+                                         reuse=self.last_tracer or True)
+                if rr.tracer is not None:
+                    self.last_tracer = rr.tracer
+                    st = getattr(rr.tracer, "stats", None)
+                    if st is not None:
+                        self.reuse_log.append((gen, label, rr.stats.times.get("build", 0.0), st()))
                 if rr.cancelled or self._stale(gen):
                     return
                 previous = rr.combined

@@ -17,9 +17,13 @@ Blender passes (depsgraph, RegionView3D matrices) duck-typed, so background-mode
 * ``ProgressiveRender`` (``progressive.py``, re-exported here): a worker thread renders 1/8, 1/2,
   full resolution, then 4, 16, ... up to the scene's samples; each pass becomes ``latest``.
 
-The tracer is rebuilt per pass: the core's ``render()`` owns it and a Scene's arrays (materials
-included) go into the tracer at construction, so there is nothing to update in place. The BVH
-build is 0.5 ms for whitted.blend and 11 ms for suzanne's 16k triangles (C++ core).
+A new tracer is built for every pass, because a Scene's arrays (materials included) go into the
+tracer at construction. ``ProgressiveRender`` keeps the last (two-level) tracer and passes it to
+``raycast_core.render(reuse=...)``. The next tracer then shares the bottom-level BVHs of every
+object whose world-space triangles/spheres are bit-identical and rebuilds only the others. After
+moving suzanne.blend's floor, the tracer build takes about 0.5 ms, against 5.5 ms for a full
+rebuild (tests/blender/test_viewport_reuse.py prints this). Materials, lights and world always
+come from the new scene.
 """
 from __future__ import annotations
 

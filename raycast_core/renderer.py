@@ -74,6 +74,7 @@ class RenderResult:
     stats: RenderStats
     plan: EffectPlan
     cancelled: bool = False
+    tracer: object = None    # the tracer used, only when render() was given ``reuse``
 
 
 def check_resolution(width: int, height: int) -> None:
@@ -112,7 +113,11 @@ def _face_forward(normal: np.ndarray, directions: np.ndarray, geom: np.ndarray) 
 
 
 def render(scene: Scene, camera, settings: RenderSettings | None = None, on_tile=None,
-           should_cancel=None) -> RenderResult:
+           should_cancel=None, reuse=None) -> RenderResult:
+    """``reuse`` (C++ backend; ignored by the reference backend): ``True`` builds a two-level
+    tracer, a previous ``result.tracer`` builds one that shares the bottom-level BVHs of objects
+    whose geometry is unchanged (docs/core-api.md). Either way ``result.tracer`` is the tracer
+    used, to pass to the next render; without ``reuse`` it stays None (single-level BVH)."""
     settings = settings or RenderSettings()
     W, H = int(camera.width), int(camera.height)
     check_resolution(W, H)
@@ -122,7 +127,14 @@ def render(scene: Scene, camera, settings: RenderSettings | None = None, on_tile
     plan = plan_effects(scene, settings)
     stats.samples = plan.samples
     t0 = time.perf_counter()
-    tracer = tracer_cls(scene, settings)
+    if reuse is None:
+        tracer = tracer_cls(scene, settings)
+    elif settings.backend == "cpp":
+        from .backend_cpp import CppTracer
+        prev = reuse if isinstance(reuse, CppTracer) else None
+        tracer = tracer_cls(scene, settings, two_level=True, reuse=prev)
+    else:
+        tracer = tracer_cls(scene, settings)
     stats.times["build"] = time.perf_counter() - t0
     stats.times.update(camera_rays=0.0, trace_shade=0.0, reconstruct=0.0)
 
@@ -133,7 +145,7 @@ def render(scene: Scene, camera, settings: RenderSettings | None = None, on_tile
     object_id = np.full((H, W), -1, np.int32)
     material_index = np.full((H, W), -1, np.int32)
     result = RenderResult(combined, depth, normal, object_index, object_id, material_index,
-                          stats, plan)
+                          stats, plan, tracer=tracer if reuse is not None else None)
     transparent = settings.transparent_film
     n = plan.samples
     radius = filter_radius(settings.pixel_filter, settings.filter_width)
