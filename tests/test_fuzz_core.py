@@ -79,6 +79,29 @@ def test_rays_with_extreme_values(prec, n, data):
     assert not np.any(np.isnan(nrm)) and np.all(np.isinf(t[~hit]))
 
 
+@pytest.mark.parametrize("prec", ["float32", "float64"])
+def test_hit_whose_record_overflows_is_a_miss_in_both_backends(prec):
+    # Found by this fuzzer (sanitizer run): o = (0, 0, 1e30), d = (0, 1e30, -1) (non-unit) hits the
+    # plane z = -2 at t = 1e30, and o + t d overflows float32 -> NaN position. Rule (core-api.md):
+    # a hit whose surface record is not finite is reported as a miss, by intersect and by shade.
+    from raycast_core import RenderSettings
+    from raycast_core.reference.tracer import ReferenceTracer
+    big = 1e300 if prec == "float64" else 1e30
+    o = np.array([[0, 0, big], [0, 0, 5.0]], prec)
+    d = np.array([[0, big, -1], [0, 0, -1.0]], prec)
+    t0, t1 = np.zeros(2, prec), np.full(2, np.inf, prec)
+    for hits in (TRACERS[prec].intersect(o, d, t0, t1, 255),
+                 ReferenceTracer(SCENE, RenderSettings(precision=prec, backend="reference"))
+                 .intersect(o, d, t0, t1)):
+        t, prim = hits[0], hits[1]
+        assert prim[0] == -1 and np.isinf(t[0])
+        assert prim[1] >= 0 and np.isfinite(t[1])          # the well-formed ray still hits
+        for a in hits[4:]:
+            assert np.all(a[0] == 0) and not np.any(np.isnan(a))
+    rad, hit, *_ = TRACERS[prec].shade(o, d, t0, t1, True, np.ones(2, bool), True, True, 4)
+    assert not hit[0] and hit[1] and not np.any(np.isnan(rad))
+
+
 array_st = st.one_of(
     st.tuples(st.sampled_from([np.float16, np.float32, np.float64, np.int32, np.int64, np.bool_, np.complex64]),
               st.sampled_from([(0,), (3,), (2, 3), (2, 2), (2, 3, 1), (1, 0, 3), (0, 3)])),

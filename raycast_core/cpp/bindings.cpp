@@ -309,6 +309,7 @@ public:
                     const HitRecord<Real> rec = tracer_->intersect(ray, m);
                     if (rec.prim < 0) continue;
                     const SurfaceHit<Real> h = tracer_->surface(ray, rec);
+                    if (!h.finite()) continue;              // overflowed record: a miss
                     t[i] = rec.t;
                     prim[i] = rec.prim;
                     obj[i] = h.object;

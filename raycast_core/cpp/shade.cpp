@@ -168,6 +168,7 @@ Vec3<Real> Shader<Real>::li(const Ray<Real> &ray, int depth, unsigned mask, cons
     const HitRecord<Real> rec = tracer_.intersect(ray, mask);
     if (rec.prim < 0) return world_;
     const SurfaceHit<Real> h = tracer_.surface(ray, rec);
+    if (!h.finite()) return world_;                // overflowed record: a miss, as in intersect
     const Vec3<Real> &d = ray.d;
     const bool front = dot(d, h.ng) < 0;
     const Real sigma = front ? Real(1) : Real(-1);

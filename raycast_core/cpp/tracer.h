@@ -76,6 +76,9 @@ template <typename Real>
 struct SurfaceHit {
     Vec3<Real> p, p_err, ng, ns;
     int32_t object = -1, material = -1;
+    // False when the record overflowed the precision (possible only for rays with enormous or
+    // non-unit directions, e.g. o = 1e30, |d| = 1e30): such a hit is reported as a miss.
+    bool finite() const { return all_finite(p) && all_finite(p_err) && all_finite(ng) && all_finite(ns); }
 };
 
 template <typename Real>

@@ -146,6 +146,16 @@ class Geometry:
             ng[k] = nrm
             ns[k] = nrm
 
+        # A record that overflowed the precision (enormous or non-unit rays only) is a miss, as in
+        # the C++ core.
+        bad = hit & ~(np.all(np.isfinite(position), 1) & np.all(np.isfinite(perr), 1)
+                      & np.all(np.isfinite(ng), 1) & np.all(np.isfinite(ns), 1))
+        if np.any(bad):
+            t, pid = t.copy(), pid.copy()
+            t[bad], pid[bad], b1, b2 = np.inf, -1, np.where(bad, 0, b1), np.where(bad, 0, b2)
+            for a in (position, perr, ng, ns):
+                a[bad] = 0
+            hit = pid >= 0
         safe = np.maximum(pid, 0)
         obj = np.where(hit, self.prim_object[safe] if len(self.prim_object) else -1, -1)
         mat = np.where(hit, self.prim_material[safe] if len(self.prim_material) else -1, -1)
