@@ -5,6 +5,7 @@ scene from blend_files/ with the NumPy reference backend at a small size; ``rend
 renders with the current engine and reads every pass of a 32-bit multilayer EXR back with
 OpenImageIO (row 0 at the top: EXR order, as in raycast_core).
 """
+import math
 import os
 import sys
 
@@ -55,3 +56,18 @@ def render_to_exr(bpy_module, tmp_path):
         bpy_module.ops.render.render(write_still=True)
         return read_exr_passes(path)
     return _render
+
+
+@pytest.fixture
+def empty_scene(blender_addon, bpy_module):
+    """Factory settings without objects, our engine, and a camera at (0, -10, 0) looking along +Y."""
+    bpy = bpy_module
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    sc = bpy.context.scene
+    sc.render.engine = "WHITTED_RAYCASTER"
+    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+    sc.collection.objects.link(cam)
+    cam.location = (0, -10, 0)
+    cam.rotation_euler = (math.pi / 2, 0, 0)
+    sc.camera = cam
+    return sc

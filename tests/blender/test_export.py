@@ -10,20 +10,6 @@ import pytest
 pytestmark = pytest.mark.blender
 
 
-@pytest.fixture
-def empty_scene(blender_addon, bpy_module):
-    bpy = bpy_module
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    sc = bpy.context.scene
-    sc.render.engine = "WHITTED_RAYCASTER"
-    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
-    sc.collection.objects.link(cam)
-    cam.location = (0, -10, 0)
-    cam.rotation_euler = (math.pi / 2, 0, 0)
-    sc.camera = cam
-    return sc
-
-
 def _add(bpy, name, data):
     ob = bpy.data.objects.new(name, data)
     bpy.context.scene.collection.objects.link(ob)

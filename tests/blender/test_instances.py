@@ -1,7 +1,6 @@
 """export.instances.read_instances (the per-instance reader that export_scene and the viewport's
 incremental sync share), the ``max_area_samples`` export parameter (previews), and the wall:
 the viewport and preview modules read no Blender data themselves."""
-import math
 import os
 import re
 
@@ -56,15 +55,9 @@ def test_instance_keys_are_unique_and_stable(open_blend, bpy_module):
     assert [r.key for r, _ in _records(bpy)] == keys       # same keys on a new evaluation
 
 
-def test_max_area_samples_caps_area_lights_only(blender_addon, bpy_module):
+def test_max_area_samples_caps_area_lights_only(empty_scene, bpy_module):
     bpy = bpy_module
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    sc = bpy.context.scene
-    sc.render.engine = "WHITTED_RAYCASTER"
-    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
-    sc.collection.objects.link(cam)
-    cam.location, cam.rotation_euler = (0, -10, 0), (math.pi / 2, 0, 0)
-    sc.camera = cam
+    sc = empty_scene
     bpy.ops.mesh.primitive_cube_add(size=1.0)
     for name, kind in (("A", "AREA"), ("P", "POINT")):
         sc.collection.objects.link(bpy.data.objects.new(name, bpy.data.lights.new(name, kind)))
