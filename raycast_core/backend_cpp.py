@@ -95,6 +95,24 @@ class CppTracer:
     def threads(self, n: int) -> None:
         self._core.threads = int(n)
 
+    @property
+    def packets(self) -> bool:
+        """Coherent ray packets in ``intersect``, ``intersect_ids`` and ``occluded`` (default on):
+        runs of 16 consecutive coherent rays traverse the BVH together (cpp/frustum.h). Results are
+        bit-identical either way; off forces the ray-by-ray path (tests compare the two)."""
+        return bool(self._core.packets)
+
+    @packets.setter
+    def packets(self, on: bool) -> None:
+        self._core.packets = bool(on)
+
+    @property
+    def last_packet_rays(self) -> int:
+        """How many rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` call traced in
+        packets (0 where the packet path does not apply: float64, two-level, Moller-Trumbore, no
+        AVX2, masked-out objects, or incoherent rays)."""
+        return int(self._core.last_packet_rays)
+
     def bvh_info(self) -> dict:
         """BVH figures plus ``two_level``, ``blas_count``, ``tlas_nodes``, ``blas_built`` and
         ``blas_reused`` (how many bottom-level BVHs this tracer built / took from ``reuse``)."""

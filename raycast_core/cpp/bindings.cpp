@@ -15,6 +15,9 @@
 //                                          (bit-identical t and prim_id), without the surface
 //                                          record (for shadow-type queries and benchmarks)
 //   .occluded(o, d, tmin, tmax, mask) -> (N,) bool
+//   .packets (bool, read/write, default True): coherent packets in the three queries above
+//                                          (tracer_packet.h; results identical either way);
+//   .last_packet_rays (int): rays the last of those queries traced in packets
 //   .shade(o, d, tmin, tmax, shadows, shadow_lights, reflection, refraction, max_depth)
 //        -> (radiance, hit, t, position, normal, object_id, material, counts dict)
 // Ray arrays must be in the tracer precision (the Python wrapper converts).
@@ -303,13 +306,13 @@ public:
         int32_t *prim = alloc<int32_t>(n, -1), *obj = alloc<int32_t>(n, -1), *mat = alloc<int32_t>(n, -1);
         {
             nb::gil_scoped_release release;
-            parallel_for(n, threads_, [&](size_t b, size_t e, int) {
-                for (size_t i = b; i < e; ++i) {
-                    const Ray<Real> ray = ray_at(r, i);
-                    const HitRecord<Real> rec = tracer_->intersect(ray, m);
-                    if (rec.prim < 0) continue;
+            std::vector<size_t> np(size_t(parallel_workers(n, threads_)), 0);
+            parallel_for(n, threads_, [&](size_t b, size_t e, int w) {
+                np[size_t(w)] += intersect_batch(*tracer_, b, e, m, packets_, [&](size_t i) { return ray_at(r, i); },
+                                [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
+                    if (rec.prim < 0) return;
                     const SurfaceHit<Real> h = tracer_->surface(ray, rec);
-                    if (!h.finite()) continue;              // overflowed record: a miss
+                    if (!h.finite()) return;                // overflowed record: a miss
                     t[i] = rec.t;
                     prim[i] = rec.prim;
                     obj[i] = h.object;
@@ -322,8 +325,9 @@ public:
                         ng[3 * i + k] = h.ng[k];
                         ns[3 * i + k] = h.ns[k];
                     }
-                }
+                });
             });
+            last_packet_rays_ = sum(np);
         }
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}), to_numpy(obj, {n}), to_numpy(mat, {n}),
                               to_numpy(bary, {n, 2}), to_numpy(pos, {n, 3}), to_numpy(perr, {n, 3}),
@@ -338,13 +342,15 @@ public:
         int32_t *prim = alloc<int32_t>(n, -1);
         {
             nb::gil_scoped_release release;
-            parallel_for(n, threads_, [&](size_t b, size_t e, int) {
-                for (size_t i = b; i < e; ++i) {
-                    const HitRecord<Real> rec = tracer_->intersect(ray_at(r, i), m);
+            std::vector<size_t> np(size_t(parallel_workers(n, threads_)), 0);
+            parallel_for(n, threads_, [&](size_t b, size_t e, int w) {
+                np[size_t(w)] += intersect_batch(*tracer_, b, e, m, packets_, [&](size_t i) { return ray_at(r, i); },
+                                [&](size_t i, const Ray<Real> &, const HitRecord<Real> &rec) {
                     t[i] = rec.t;  // +inf on a miss
                     prim[i] = rec.prim;
-                }
+                });
             });
+            last_packet_rays_ = sum(np);
         }
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}));
     }
@@ -356,9 +362,11 @@ public:
         bool *out = alloc<bool>(r.n, false);
         {
             nb::gil_scoped_release release;
-            parallel_for(r.n, threads_, [&](size_t b, size_t e, int) {
-                for (size_t i = b; i < e; ++i) out[i] = tracer_->occluded(ray_at(r, i), m);
+            std::vector<size_t> np(size_t(parallel_workers(r.n, threads_)), 0);
+            parallel_for(r.n, threads_, [&](size_t b, size_t e, int w) {
+                np[size_t(w)] += occluded_batch(*tracer_, b, e, m, packets_, [&](size_t i) { return ray_at(r, i); }, out);
             });
+            last_packet_rays_ = sum(np);
         }
         return to_numpy(out, {r.n});
     }
@@ -435,6 +443,8 @@ public:
         d["max_leaf_size"] = max_leaf;
         d["primitives"] = prims;
         d["node_bytes"] = sizeof(BvhNode);
+        // Width of the traversed nodes: 8 (float32 on AVX2 CPUs: the packet path can apply) or 4.
+        d["node_width"] = t.two_level() ? (t.tlas().wide8.empty() ? 4 : 8) : (t.bvh().wide8.empty() ? 4 : 8);
         d["two_level"] = t.two_level();
         d["blas_count"] = t.num_blas();
         d["tlas_nodes"] = t.tlas().nodes.size();
@@ -449,10 +459,21 @@ public:
         threads_ = t;
     }
 
+    bool packets() const { return packets_; }
+    void set_packets(bool p) { packets_ = p; }
+    size_t last_packet_rays() const { return last_packet_rays_; }
+
 private:
+    static size_t sum(const std::vector<size_t> &v) {
+        size_t s = 0;
+        for (size_t x : v) s += x;
+        return s;
+    }
     std::unique_ptr<Tracer<Real>> tracer_;
     std::unique_ptr<Shader<Real>> shader_;
     int threads_ = 0;
+    bool packets_ = true;          // coherent packets in intersect / intersect_ids / occluded
+    size_t last_packet_rays_ = 0;  // rays the last of those calls traced in packets
 };
 
 template <typename Real>
@@ -489,7 +510,9 @@ void bind_tracer(nb::module_ &m, const char *name) {
              nb::arg("tmax"), nb::arg("shadows"), nb::arg("shadow_lights"), nb::arg("reflection"),
              nb::arg("refraction"), nb::arg("max_depth"))
         .def("bvh_info", &PyTracer<Real>::bvh_info)
-        .def_prop_rw("threads", &PyTracer<Real>::threads, &PyTracer<Real>::set_threads);
+        .def_prop_rw("threads", &PyTracer<Real>::threads, &PyTracer<Real>::set_threads)
+        .def_prop_rw("packets", &PyTracer<Real>::packets, &PyTracer<Real>::set_packets)
+        .def_prop_ro("last_packet_rays", &PyTracer<Real>::last_packet_rays);
 }
 
 }  // namespace

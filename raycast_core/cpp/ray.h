@@ -30,6 +30,7 @@ struct RayPre {
     int neg[3];  // 1 if d[i] < 0 (or -0): the slab's near plane is then the box maximum
     Real tmin;
 
+    RayPre() = default;
     explicit RayPre(const Ray<Real> &r) : o(r.o), d(r.d), tmin(r.tmin) {
         inv_d = {Real(1) / d.x, Real(1) / d.y, Real(1) / d.z};
         neg[0] = std::signbit(inv_d.x);

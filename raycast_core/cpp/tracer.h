@@ -33,6 +33,7 @@
 #include <vector>
 
 #include "bvh.h"
+#include "frustum.h"
 #include "offset.h"
 #include "plane.h"
 #include "sphere.h"
@@ -186,6 +187,13 @@ public:
                                                               : any<TriangleTest::moller_trumbore>(ray, mask);
     }
 
+    // Coherent packets of kPacket rays (frustum.h, tracer_packet.h): when the packet path applies
+    // to this tracer, this mask and these rays, writes out[k] = intersect(rays[k], mask) (or
+    // occluded) for every k, bit for bit, and returns true; otherwise returns false and writes
+    // nothing. intersect_batch / occluded_batch (tracer_packet.h) pick the path per packet.
+    bool intersect_packet(const Ray<Real> *rays, unsigned mask, HitRecord<Real> *out) const;
+    bool occluded_packet(const Ray<Real> *rays, unsigned mask, bool *out) const;
+
     // Surface record of a hit (rec.prim >= 0).
     SurfaceHit<Real> surface(const Ray<Real> &ray, const HitRecord<Real> &rec) const {
         SurfaceHit<Real> h;
@@ -334,6 +342,17 @@ private:
         return false;
     }
 #endif
+
+#if RC_BVH_AVX2
+    // The triangles of leaf slots [first, first + count) against the packet rays in ray_bits, rays
+    // in the AVX lanes (tracer_packet.h): test_pack's arithmetic, lane by lane, for packets whose
+    // rays share the permutation (P.shared_axes).
+    template <int K, bool kAny, typename Hit>
+    RC_TARGET_AVX2 uint32_t leaf_packet_avx2(const Blas &B, uint32_t first, unsigned count, uint32_t ray_bits,
+                                             const Packet<K> &P, Hit &hit) const;
+#endif
+    template <int K>
+    bool packet_setup(const Ray<Real> *rays, unsigned mask, Packet<K> &P) const;
 
     // kTwo: the two-level traversal (a separate instantiation, so that the single-level one is
     // the same code as without the top level).
@@ -676,3 +695,5 @@ private:
 };
 
 }  // namespace rc
+
+#include "tracer_packet.h"

@@ -71,6 +71,7 @@ struct WatertightRay {
     Real ox, oy, oz;
     Real Sx, Sy, Sz;
 
+    WatertightRay() = default;
     WatertightRay(const Vec3<Real> &o, const Vec3<Real> &d) {
         kz = max_component_index(vabs(d));
         kx = kz + 1 == 3 ? 0 : kz + 1;

@@ -1,0 +1,258 @@
+// frustum.h - coherent ray packets on the 8-wide BVH: K float32 rays traverse together under one
+// conservative interval test per node (the packet's frustum), and at a leaf each ray that enters
+// the leaf's box by its own slab test is handed to the leaf callback.
+//
+// In: K rays as RayPre<float> (ray.h). Out: the leaf callback sees (first slot, count, mask of
+// the packet's rays that enter the leaf box); the rays' limits live in Packet::limit and the
+// callback may lower them (closest hit) or report rays as done (any hit).
+//
+// Why the results are the single-ray traversal's, bit for bit. The frustum test is interval
+// arithmetic over the packet: origins o in [o_lo, o_hi], inverse directions inv in [inv_lo,
+// inv_hi] per axis, all rays with the same direction signs and finite inv. Rounding to nearest
+// is monotone, so fl(B - o) for every ray lies between fl(B - o_hi) and fl(B - o_lo), and
+// fl(x * inv) between the products of the interval corners computed in float (the corner is
+// picked by signs, below). Hence L = max(tmin_lo, lower bounds of the near-plane distances) is
+// <= every ray's entry distance t0 and U = min(limit_hi, upper bounds of the widened far-plane
+// distances) >= every ray's exit t1 in bvh8_traverse's test (the same float operations): L > U
+// proves that no ray of the packet would enter that child, so culling it loses nothing. At a leaf
+// the per-ray mask is bvh8_traverse's test itself (same operations, rays in the lanes instead of
+// children). A ray therefore tests every leaf its single-ray traversal could reach with a limit
+// >= its hit, and the closest hit with the smallest-id tie rule (tracer.h) does not depend on the
+// order in which leaves are offered. No NaN can appear: inv is finite and non-zero, o is finite
+// and box bounds are finite or +-inf (empty child slots), so (B - o) * inv is a number or +-inf.
+//
+// Coherence (make_packet): the packet path only pays when the rays' frustum is narrow; the
+// spread limits below were tuned on the benchmark batches (benchmarks/vs_embree.py): primary and
+// point-light shadow rays of neighbouring pixels pass, random rays never do.
+#pragma once
+
+#include <algorithm>
+
+#include "bvh.h"
+
+namespace rc {
+
+// Rays per packet (two AVX registers of per-ray values).
+constexpr int kPacket = 16;
+// Largest spread of a direction component over a packet (unit directions), and of an origin
+// component relative to the root box's largest extent, for which the packet path is taken.
+constexpr float kPacketMaxDirSpread = 0.25f;
+constexpr float kPacketMaxOriginSpread = 0.1f;
+
+template <int K>
+struct alignas(32) Packet {
+    static_assert(K % 8 == 0, "packets are whole AVX registers");
+    float o[3][K], inv[3][K], tmin[K], limit[K];
+    float sh[6][K];   // shared_axes: WatertightRay's ox, oy, oz, Sx, Sy, Sz per ray
+    uint32_t active;  // bit k: ray k still traced (make_packet sets all K)
+    int neg[3];
+    float o_lo[3], o_hi[3], inv_lo[3], inv_hi[3], tmin_lo;
+    bool shared_axes;  // every ray has the same dominant axis kz (then kx, ky, kz and sh are set)
+    int kx, ky, kz;
+};
+
+#if RC_BVH_AVX2
+// Fills p from K rays (limit = each ray's tmax), 8 rays per AVX register: 1 / d is the same
+// correctly rounded division as RayPre's, and the shear values Sx = -d[kx] / d[kz],
+// Sy = -d[ky] / d[kz], Sz = 1 / d[kz] are WatertightRay's (triangle.h), computed only when every
+// ray has the same dominant axis kz (p.shared_axes). False when the packet path does not apply:
+// a ray is invalid (ray.h), an inverse direction is not finite, direction signs differ, or the
+// spread is too large. extent: the largest side of the BVH root box (for the origin spread).
+template <int K>
+RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Packet<K> &p) {
+    alignas(32) float d[3][K];
+    for (int k = 0; k < K; ++k) {
+        for (int i = 0; i < 3; ++i) {
+            p.o[i][k] = rays[k].o[i];
+            d[i][k] = rays[k].d[i];
+        }
+        p.tmin[k] = rays[k].tmin;
+        p.limit[k] = rays[k].tmax;
+    }
+    const __m256 one = _mm256_set1_ps(1.0f), zero = _mm256_setzero_ps();
+    // x - x == 0 exactly when x is finite.
+    auto finite = [&](__m256 x) RC_TARGET_AVX2 { return _mm256_cmp_ps(_mm256_sub_ps(x, x), zero, _CMP_EQ_OQ); };
+    __m256 olo[3], ohi[3], ilo[3], ihi[3], dlo[3], dhi[3], tlo = _mm256_load_ps(p.tmin);
+    int sign[3] = {-1, -1, -1};
+    for (int j = 0; j < K; j += 8) {
+        // tmin < tmax is false when either is NaN (Ray::valid).
+        __m256 ok = _mm256_cmp_ps(_mm256_load_ps(p.tmin + j), _mm256_load_ps(p.limit + j), _CMP_LT_OQ);
+        tlo = _mm256_min_ps(tlo, _mm256_load_ps(p.tmin + j));
+        for (int i = 0; i < 3; ++i) {
+            const __m256 o = _mm256_load_ps(p.o[i] + j), dd = _mm256_load_ps(d[i] + j);
+            const __m256 inv = _mm256_div_ps(one, dd);
+            _mm256_store_ps(p.inv[i] + j, inv);
+            ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_and_ps(finite(o), finite(dd)), finite(inv)));
+            const int s = _mm256_movemask_ps(inv);  // sign bits: RayPre::neg
+            if ((s != 0 && s != 0xFF) || (sign[i] >= 0 && s != sign[i])) return false;
+            sign[i] = s;
+            olo[i] = j ? _mm256_min_ps(olo[i], o) : o;
+            ohi[i] = j ? _mm256_max_ps(ohi[i], o) : o;
+            ilo[i] = j ? _mm256_min_ps(ilo[i], inv) : inv;
+            ihi[i] = j ? _mm256_max_ps(ihi[i], inv) : inv;
+            dlo[i] = j ? _mm256_min_ps(dlo[i], dd) : dd;
+            dhi[i] = j ? _mm256_max_ps(dhi[i], dd) : dd;
+        }
+        if (_mm256_movemask_ps(ok) != 0xFF) return false;
+    }
+    auto hmin = [](__m256 v) RC_TARGET_AVX2 {
+        alignas(32) float a[8];
+        _mm256_store_ps(a, v);
+        return std::min({a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]});
+    };
+    auto hmax = [](__m256 v) RC_TARGET_AVX2 {
+        alignas(32) float a[8];
+        _mm256_store_ps(a, v);
+        return std::max({a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]});
+    };
+    for (int i = 0; i < 3; ++i) {
+        p.neg[i] = sign[i] ? 1 : 0;
+        p.o_lo[i] = hmin(olo[i]);
+        p.o_hi[i] = hmax(ohi[i]);
+        p.inv_lo[i] = hmin(ilo[i]);
+        p.inv_hi[i] = hmax(ihi[i]);
+        if (!(hmax(dhi[i]) - hmin(dlo[i]) <= kPacketMaxDirSpread) || !(p.o_hi[i] - p.o_lo[i] <= kPacketMaxOriginSpread * extent))
+            return false;
+    }
+    p.tmin_lo = hmin(tlo);
+    p.active = K == 32 ? 0xFFFFFFFFu : (1u << K) - 1u;
+    // Dominant axis per ray, as WatertightRay: max_component_index(|d|).
+    const Vec3<float> d0 = vabs(rays[0].d);
+    p.kz = max_component_index(d0);
+    p.shared_axes = true;
+    for (int k = 1; k < K && p.shared_axes; ++k) p.shared_axes = max_component_index(vabs(rays[k].d)) == p.kz;
+    if (p.shared_axes) {
+        p.kx = p.kz + 1 == 3 ? 0 : p.kz + 1;
+        p.ky = p.kx + 1 == 3 ? 0 : p.kx + 1;
+        const __m256 signbit = _mm256_set1_ps(-0.0f);
+        for (int j = 0; j < K; j += 8) {
+            const __m256 dz = _mm256_load_ps(d[p.kz] + j);
+            _mm256_store_ps(p.sh[0] + j, _mm256_load_ps(p.o[p.kx] + j));
+            _mm256_store_ps(p.sh[1] + j, _mm256_load_ps(p.o[p.ky] + j));
+            _mm256_store_ps(p.sh[2] + j, _mm256_load_ps(p.o[p.kz] + j));
+            _mm256_store_ps(p.sh[3] + j, _mm256_div_ps(_mm256_xor_ps(_mm256_load_ps(d[p.kx] + j), signbit), dz));
+            _mm256_store_ps(p.sh[4] + j, _mm256_div_ps(_mm256_xor_ps(_mm256_load_ps(d[p.ky] + j), signbit), dz));
+            _mm256_store_ps(p.sh[5] + j, _mm256_load_ps(p.inv[p.kz] + j));  // 1 / d[kz]
+        }
+    }
+    return true;
+}
+#endif
+
+#if RC_BVH_AVX2
+// Lower bound of x * inv over x in [xl, xh] (already rounded) and inv in [il, ih] of one sign
+// (neg: both < 0): the product of the minimising corner, rounded (see the file comment).
+RC_TARGET_AVX2 inline __m256 lower_product(__m256 xl, __m256 xh, __m256 il, __m256 ih, bool neg) {
+    const __m256 zero = _mm256_setzero_ps();
+    if (!neg) return _mm256_mul_ps(xl, _mm256_blendv_ps(ih, il, _mm256_cmp_ps(xl, zero, _CMP_GE_OQ)));
+    return _mm256_mul_ps(xh, _mm256_blendv_ps(ih, il, _mm256_cmp_ps(xh, zero, _CMP_GE_OQ)));
+}
+// Upper bound of the same product: the maximising corner.
+RC_TARGET_AVX2 inline __m256 upper_product(__m256 xl, __m256 xh, __m256 il, __m256 ih, bool neg) {
+    const __m256 zero = _mm256_setzero_ps();
+    if (!neg) return _mm256_mul_ps(xh, _mm256_blendv_ps(il, ih, _mm256_cmp_ps(xh, zero, _CMP_GE_OQ)));
+    return _mm256_mul_ps(xl, _mm256_blendv_ps(il, ih, _mm256_cmp_ps(xl, zero, _CMP_GE_OQ)));
+}
+
+// Front-to-back traversal of bvh.wide8 by packet p (every primitive visible: the caller checks
+// bvh.uniform_vis). leaf(first, count, rays) -> mask of rays that are finished (any hit; 0 for
+// closest hit, which lowers p.limit instead). Children are ordered by their frustum entry bound.
+template <int K, typename Leaf>
+RC_TARGET_AVX2 void bvh8_traverse_packet(const Bvh &bvh, Packet<K> &p, Leaf &leaf) {
+    const Bvh8Node *N = bvh.wide8.data();
+    struct Entry {
+        uint32_t ref;
+        uint32_t count;  // 0: interior (ref = node); > 0: leaf (ref = first slot)
+        float t;         // frustum entry bound
+        uint32_t node;   // the node whose child this is (leaf boxes are read from it)
+        uint32_t child;
+    };
+    Entry stack[kWide8StackSize];
+    int sp = 0;
+    Entry cur{0, 0, p.tmin_lo, 0, 0};
+    uint32_t active = p.active;
+    if (!active) return;
+    float limit_hi = -std::numeric_limits<float>::infinity();
+    for (uint32_t a = active; a; a &= a - 1) limit_hi = std::max(limit_hi, p.limit[__builtin_ctz(a)]);
+    int near[3], far[3];
+    __m256 olo[3], ohi[3], ilo[3], ihi[3];
+    for (int i = 0; i < 3; ++i) {
+        near[i] = p.neg[i] ? 24 + 8 * i : 8 * i;
+        far[i] = p.neg[i] ? 8 * i : 24 + 8 * i;
+        olo[i] = _mm256_set1_ps(p.o_lo[i]);
+        ohi[i] = _mm256_set1_ps(p.o_hi[i]);
+        ilo[i] = _mm256_set1_ps(p.inv_lo[i]);
+        ihi[i] = _mm256_set1_ps(p.inv_hi[i]);
+    }
+    const __m256 tmin8 = _mm256_set1_ps(p.tmin_lo);
+    const __m256 widen = _mm256_set1_ps(1.0f + 2.0f * gamma<float>(3));
+    for (;;) {
+        if (cur.count) {
+            // The rays of the packet that enter this leaf's box: bvh8_traverse's child test per
+            // ray (rays in the lanes), with each ray's own limit.
+            const float *box = &N[cur.node].lo[0][0];
+            uint32_t rays = 0;
+            for (int j = 0; j < K; j += 8) {
+                __m256 t0 = _mm256_load_ps(p.tmin + j), t1 = _mm256_load_ps(p.limit + j);
+                for (int i = 0; i < 3; ++i) {
+                    const __m256 o = _mm256_load_ps(p.o[i] + j), inv = _mm256_load_ps(p.inv[i] + j);
+                    const __m256 tn = _mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(box[near[i] + cur.child]), o), inv);
+                    const __m256 tf = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(box[far[i] + cur.child]), o), inv), widen);
+                    t0 = _mm256_max_ps(tn, t0);
+                    t1 = _mm256_min_ps(tf, t1);
+                }
+                rays |= uint32_t(_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ))) << j;
+            }
+            rays &= active;
+            if (rays) {
+                active &= ~leaf(cur.ref, unsigned(cur.count), rays);
+                if (!active) return;
+                limit_hi = -std::numeric_limits<float>::infinity();
+                for (uint32_t a = active; a; a &= a - 1) limit_hi = std::max(limit_hi, p.limit[__builtin_ctz(a)]);
+            }
+        } else {
+            const Bvh8Node &n = N[cur.ref];
+            const float *box = &n.lo[0][0];
+            __m256 L = tmin8, U = _mm256_set1_ps(limit_hi);
+            for (int i = 0; i < 3; ++i) {
+                const __m256 bn = _mm256_load_ps(box + near[i]), bf = _mm256_load_ps(box + far[i]);
+                // x = B - o over o in [o_lo, o_hi]: [B - o_hi, B - o_lo].
+                const __m256 tn = lower_product(_mm256_sub_ps(bn, ohi[i]), _mm256_sub_ps(bn, olo[i]), ilo[i], ihi[i], p.neg[i]);
+                const __m256 tf = _mm256_mul_ps(
+                    upper_product(_mm256_sub_ps(bf, ohi[i]), _mm256_sub_ps(bf, olo[i]), ilo[i], ihi[i], p.neg[i]), widen);
+                L = _mm256_max_ps(tn, L);
+                U = _mm256_min_ps(tf, U);
+            }
+            alignas(32) float te[8];
+            _mm256_store_ps(te, L);
+            unsigned bits = unsigned(_mm256_movemask_ps(_mm256_cmp_ps(L, U, _CMP_LE_OQ)));
+            if (bits) {
+                // Nearest child next, the others pushed far to near (bvh.h order_children).
+                const uint32_t node = cur.ref;
+                int idx[8], m = 0;
+                for (unsigned b = bits; b; b &= b - 1) {
+                    const int c = __builtin_ctz(b);
+                    int j = m++;
+                    while (j > 0 && te[idx[j - 1]] > te[c]) { idx[j] = idx[j - 1]; --j; }
+                    idx[j] = c;
+                }
+                for (int j = m - 1; j > 0; --j) {
+                    const int c = idx[j];
+                    stack[sp++] = Entry{n.ref[c], n.count[c], te[c], node, uint32_t(c)};
+                }
+                const int c = idx[0];
+                cur = Entry{n.ref[c], n.count[c], te[c], node, uint32_t(c)};
+                continue;
+            }
+        }
+        for (;;) {
+            if (sp == 0) return;
+            --sp;
+            if (!(stack[sp].t > limit_hi)) break;
+        }
+        cur = stack[sp];
+    }
+}
+#endif
+
+}  // namespace rc

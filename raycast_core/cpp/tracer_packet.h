@@ -1,0 +1,285 @@
+// tracer_packet.h - the tracer's coherent-packet queries (frustum.h) and the batch loops that use
+// them: intersect_batch / occluded_batch run rays [b, e) in packets of kPacket rays where the
+// packet path applies and ray by ray elsewhere, with identical results either way.
+//
+// The packet path applies to float32 tracers with the 8-wide BVH (AVX2), one level, the
+// watertight triangle test and every primitive visible to the query (the 4-triangle leaf test of
+// tracer.h), for packets whose rays are all valid and coherent (make_packet). Per ray it runs the
+// same leaf tests, the same acceptance rule and the same plane tests as closest_impl / any_impl;
+// frustum.h explains why the set of leaves each ray tests can only grow. Included at the end of
+// tracer.h (member definitions).
+#pragma once
+
+namespace rc {
+
+#if RC_BVH_AVX2
+// a*b - c*d per lane as exact double products rounded once to float (edge_function(float)).
+RC_TARGET_AVX2 inline __m256 edge8(__m256 a, __m256 b, __m256 c, __m256 d) {
+    const auto half = [](__m128 a4, __m128 b4, __m128 c4, __m128 d4) RC_TARGET_AVX2 {
+        return _mm256_cvtpd_ps(_mm256_sub_pd(_mm256_mul_pd(_mm256_cvtps_pd(a4), _mm256_cvtps_pd(b4)),
+                                             _mm256_mul_pd(_mm256_cvtps_pd(c4), _mm256_cvtps_pd(d4))));
+    };
+    const __m128 lo = half(_mm256_castps256_ps128(a), _mm256_castps256_ps128(b), _mm256_castps256_ps128(c),
+                           _mm256_castps256_ps128(d));
+    const __m128 hi = half(_mm256_extractf128_ps(a, 1), _mm256_extractf128_ps(b, 1), _mm256_extractf128_ps(c, 1),
+                           _mm256_extractf128_ps(d, 1));
+    return _mm256_insertf128_ps(_mm256_castps128_ps256(lo), hi, 1);
+}
+
+// One triangle at a time against 8 rays per register: the watertight test of triangle.h with the
+// same float operations in the same order as test_pack (which is the scalar test lane by lane).
+// hit(k, t, id, b0, b1, b2, slot) for every hit; kAny: a ray that hit leaves ray_bits. Returns
+// the rays that hit.
+template <typename Real>
+template <int K, bool kAny, typename Hit>
+RC_TARGET_AVX2 uint32_t Tracer<Real>::leaf_packet_avx2(const Blas &B, uint32_t first, unsigned count, uint32_t ray_bits,
+                                                       const Packet<K> &P, Hit &hit) const {
+    const auto &sh = P.sh;
+    const int kx = P.kx, ky = P.ky, kz = P.kz;
+    uint32_t hits = 0;
+    const __m256 zero = _mm256_setzero_ps();
+    const __m256 absmask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+    for (uint32_t s = first; s < first + count && ray_bits; ++s) {
+        const TriPack4 &pk = B.packs[s / 4];
+        const unsigned l = s % 4;
+        const int32_t id = pk.id[l];
+        if (id < 0) continue;  // a sphere slot (tested by the caller) or padding
+        const __m256 Ax = _mm256_set1_ps(pk.v[kx][l]), Ay = _mm256_set1_ps(pk.v[ky][l]), Az = _mm256_set1_ps(pk.v[kz][l]);
+        const __m256 Bx = _mm256_set1_ps(pk.v[3 + kx][l]), By = _mm256_set1_ps(pk.v[3 + ky][l]), Bz = _mm256_set1_ps(pk.v[3 + kz][l]);
+        const __m256 Cx = _mm256_set1_ps(pk.v[6 + kx][l]), Cy = _mm256_set1_ps(pk.v[6 + ky][l]), Cz = _mm256_set1_ps(pk.v[6 + kz][l]);
+        for (int j = 0; j < K; j += 8) {
+            unsigned ok = (ray_bits >> j) & 0xFFu;
+            if (!ok) continue;
+            const __m256 ox = _mm256_load_ps(sh[0] + j), oy = _mm256_load_ps(sh[1] + j), oz = _mm256_load_ps(sh[2] + j);
+            const __m256 Sx = _mm256_load_ps(sh[3] + j), Sy = _mm256_load_ps(sh[4] + j), Sz = _mm256_load_ps(sh[5] + j);
+            const __m256 az = _mm256_sub_ps(Az, oz), bz = _mm256_sub_ps(Bz, oz), cz = _mm256_sub_ps(Cz, oz);
+            const __m256 ax = _mm256_add_ps(_mm256_sub_ps(Ax, ox), _mm256_mul_ps(Sx, az));
+            const __m256 ay = _mm256_add_ps(_mm256_sub_ps(Ay, oy), _mm256_mul_ps(Sy, az));
+            const __m256 bx = _mm256_add_ps(_mm256_sub_ps(Bx, ox), _mm256_mul_ps(Sx, bz));
+            const __m256 by = _mm256_add_ps(_mm256_sub_ps(By, oy), _mm256_mul_ps(Sy, bz));
+            const __m256 cx = _mm256_add_ps(_mm256_sub_ps(Cx, ox), _mm256_mul_ps(Sx, cz));
+            const __m256 cy = _mm256_add_ps(_mm256_sub_ps(Cy, oy), _mm256_mul_ps(Sy, cz));
+            const __m256 e0 = edge8(bx, cy, by, cx), e1 = edge8(cx, ay, cy, ax), e2 = edge8(ax, by, ay, bx);
+            const __m256 neg = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(e0, zero, _CMP_LT_OQ), _mm256_cmp_ps(e1, zero, _CMP_LT_OQ)),
+                                            _mm256_cmp_ps(e2, zero, _CMP_LT_OQ));
+            const __m256 pos = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(e0, zero, _CMP_GT_OQ), _mm256_cmp_ps(e1, zero, _CMP_GT_OQ)),
+                                            _mm256_cmp_ps(e2, zero, _CMP_GT_OQ));
+            const __m256 det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
+            ok &= unsigned(_mm256_movemask_ps(_mm256_andnot_ps(_mm256_and_ps(neg, pos), _mm256_cmp_ps(det, zero, _CMP_NEQ_UQ))));
+            if (!ok) continue;
+            const __m256 z0 = _mm256_mul_ps(az, Sz), z1 = _mm256_mul_ps(bz, Sz), z2 = _mm256_mul_ps(cz, Sz);
+            const __m256 ts = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(e0, z0), _mm256_mul_ps(e1, z1)), _mm256_mul_ps(e2, z2));
+            const __m256 inv = _mm256_div_ps(_mm256_set1_ps(1.0f), det);
+            const __m256 t = _mm256_mul_ps(ts, inv);
+            ok &= unsigned(_mm256_movemask_ps(_mm256_and_ps(_mm256_cmp_ps(t, _mm256_load_ps(P.tmin + j), _CMP_GT_OQ),
+                                                            _mm256_cmp_ps(t, _mm256_load_ps(P.limit + j), _CMP_LT_OQ))));
+            if (!ok) continue;
+            const __m256 max_zt = _mm256_max_ps(_mm256_and_ps(z0, absmask), _mm256_max_ps(_mm256_and_ps(z1, absmask), _mm256_and_ps(z2, absmask)));
+            const __m256 delta_z = _mm256_mul_ps(_mm256_set1_ps(gamma<float>(3)), max_zt);
+            const unsigned fast = unsigned(_mm256_movemask_ps(_mm256_cmp_ps(_mm256_min_ps(_mm256_min_ps(z0, z1), z2), delta_z, _CMP_GT_OQ)));
+            if ((ok & fast) != ok) {
+                const __m256 max_xt = _mm256_max_ps(_mm256_and_ps(ax, absmask), _mm256_max_ps(_mm256_and_ps(bx, absmask), _mm256_and_ps(cx, absmask)));
+                const __m256 max_yt = _mm256_max_ps(_mm256_and_ps(ay, absmask), _mm256_max_ps(_mm256_and_ps(by, absmask), _mm256_and_ps(cy, absmask)));
+                const __m256 delta_x = _mm256_mul_ps(_mm256_set1_ps(gamma<float>(5)), _mm256_add_ps(max_xt, max_zt));
+                const __m256 delta_y = _mm256_mul_ps(_mm256_set1_ps(gamma<float>(5)), _mm256_add_ps(max_yt, max_zt));
+                const __m256 delta_e = _mm256_mul_ps(
+                    _mm256_set1_ps(2.0f),
+                    _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(gamma<float>(2)), max_xt), max_yt),
+                                                _mm256_mul_ps(delta_y, max_xt)),
+                                  _mm256_mul_ps(delta_x, max_yt)));
+                const __m256 max_e = _mm256_max_ps(_mm256_and_ps(e0, absmask), _mm256_max_ps(_mm256_and_ps(e1, absmask), _mm256_and_ps(e2, absmask)));
+                const __m256 delta_t = _mm256_mul_ps(
+                    _mm256_mul_ps(_mm256_set1_ps(3.0f),
+                                  _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(gamma<float>(3)), max_e), max_zt),
+                                                              _mm256_mul_ps(delta_e, max_zt)),
+                                                _mm256_mul_ps(delta_z, max_e))),
+                    _mm256_and_ps(inv, absmask));
+                ok &= fast | unsigned(_mm256_movemask_ps(_mm256_cmp_ps(t, delta_t, _CMP_NLE_UQ)));
+                if (!ok) continue;
+            }
+            alignas(32) float tt[8], b0[8], b1[8], b2[8];
+            _mm256_store_ps(tt, t);
+            _mm256_store_ps(b0, _mm256_mul_ps(e0, inv));
+            _mm256_store_ps(b1, _mm256_mul_ps(e1, inv));
+            _mm256_store_ps(b2, _mm256_mul_ps(e2, inv));
+            hits |= uint32_t(ok) << j;
+            if constexpr (kAny) ray_bits &= ~(uint32_t(ok) << j);
+            for (; ok; ok &= ok - 1) {
+                const int c = __builtin_ctz(ok);
+                hit(j + c, tt[c], id, b0[c], b1[c], b2[c], s);
+            }
+        }
+    }
+    return hits;
+}
+#endif
+
+// Common to both packet queries: the tracer qualifies (see the file comment) and make_packet
+// accepts the rays. Per-ray RayPre / WatertightRay are only built where the leaf needs them:
+// spheres (RayPre) and packets whose rays do not share the dominant axis (ray by ray test_pack).
+template <typename Real>
+template <int K>
+bool Tracer<Real>::packet_setup(const Ray<Real> *rays, unsigned mask, Packet<K> &P) const {
+#if RC_BVH_AVX2
+    if constexpr (std::is_same_v<Real, float>) {
+        if (two_level_ || opt_.triangle_test != TriangleTest::watertight) return false;
+        const Bvh &bvh = blases_[0]->bvh;
+        if (bvh.wide8.empty() || !(bvh.uniform_vis & mask)) return false;
+        const BBoxF &root = bvh.nodes[0].box;
+        const float extent = std::max({root.hi[0] - root.lo[0], root.hi[1] - root.lo[1], root.hi[2] - root.lo[2]});
+        return make_packet(rays, extent, P);
+    }
+#endif
+    (void)rays; (void)mask; (void)P;
+    return false;
+}
+
+template <typename Real>
+bool Tracer<Real>::intersect_packet(const Ray<Real> *rays, unsigned mask, HitRecord<Real> *out) const {
+#if RC_BVH_AVX2
+    if constexpr (std::is_same_v<Real, float>) {
+        constexpr int K = kPacket;
+        Packet<K> P;
+        if (!packet_setup(rays, mask, P)) return false;
+        const Blas &B = *blases_[0];
+        RayPre<float> pre[K];
+        WatertightRay<float> wr[K];
+        for (int k = 0; k < K && (S_ || !P.shared_axes); ++k) {
+            pre[k] = RayPre<float>(rays[k]);
+            wr[k] = WatertightRay<float>(rays[k].o, rays[k].d);
+        }
+        HitRecord<float> best[K];
+        auto accept = [&](int k, float t, int32_t id, float b0, float b1, float b2, uint32_t slot) {
+            HitRecord<float> &h = best[k];
+            if (t < h.t || (t == h.t && id < h.prim)) {
+                h.t = t; h.prim = id; h.b0 = b0; h.b1 = b1; h.b2 = b2; h.slot = slot; h.blas = 0;
+                P.limit[k] = next_float_up(t);
+            }
+        };
+        auto leaf = [&](uint32_t first, unsigned count, uint32_t ray_bits) -> uint32_t {
+            if (P.shared_axes) leaf_packet_avx2<K, false>(B, first, count, ray_bits, P, accept);
+            for (; ray_bits; ray_bits &= ray_bits - 1) {
+                const int k = __builtin_ctz(ray_bits);
+                if (!P.shared_axes) {
+                    const PackRay pr(wr[k], pre[k].tmin);
+                    auto hit = [&](float t, int32_t id, float b0, float b1, float b2, uint32_t slot) {
+                        accept(k, t, id, b0, b1, b2, slot);
+                        return false;
+                    };
+                    for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
+                        test_pack(B, p, pr, P.limit[k], hit);
+                }
+                if (S_)
+                    spheres_in_leaf(B, first, count, pre[k], P.limit[k], [&](float t, int32_t id) {
+                        accept(k, t, id, 0, 0, 0, UINT32_MAX);
+                        return false;
+                    });
+            }
+            return 0u;
+        };
+        bvh8_traverse_packet(B.bvh, P, leaf);
+        for (int k = 0; k < K; ++k) {
+            auto acc = [&](float t, int32_t id, float b0, float b1, float b2) { accept(k, t, id, b0, b1, b2, UINT32_MAX); };
+            planes_closest(rays[k], mask, P.limit[k], acc);
+            out[k] = best[k];
+        }
+        return true;
+    }
+#endif
+    (void)rays; (void)mask; (void)out;
+    return false;
+}
+
+template <typename Real>
+bool Tracer<Real>::occluded_packet(const Ray<Real> *rays, unsigned mask, bool *out) const {
+#if RC_BVH_AVX2
+    if constexpr (std::is_same_v<Real, float>) {
+        constexpr int K = kPacket;
+        Packet<K> P;
+        if (!packet_setup(rays, mask, P)) return false;
+        const Blas &B = *blases_[0];
+        // Planes first, as any_impl does; rays they occlude leave the packet.
+        for (int k = 0; k < K; ++k) {
+            out[k] = false;
+            for (size_t q = 0; q < P_ && !out[k]; ++q) {
+                float t;
+                out[k] = (vis_[T_ + S_ + q] & mask) &&
+                         intersect_plane(rays[k].o, rays[k].d, load3<float>(&pn_[3 * q]), pD_[q], rays[k].tmin, rays[k].tmax, t);
+            }
+            if (out[k]) P.active &= ~(1u << k);
+        }
+        if (!P.active) return true;
+        RayPre<float> pre[K];
+        WatertightRay<float> wr[K];
+        for (int k = 0; k < K && (S_ || !P.shared_axes); ++k) {
+            pre[k] = RayPre<float>(rays[k]);
+            wr[k] = WatertightRay<float>(rays[k].o, rays[k].d);
+        }
+        auto leaf = [&](uint32_t first, unsigned count, uint32_t ray_bits) -> uint32_t {
+            uint32_t hit_bits = 0;
+            if (P.shared_axes) {
+                auto none = [](int, float, int32_t, float, float, float, uint32_t) {};
+                hit_bits = leaf_packet_avx2<K, true>(B, first, count, ray_bits, P, none);
+                ray_bits &= ~hit_bits;
+            }
+            auto stop = [](float, int32_t, float, float, float, uint32_t) { return true; };
+            for (; ray_bits; ray_bits &= ray_bits - 1) {
+                const int k = __builtin_ctz(ray_bits);
+                bool hit = false;
+                if (!P.shared_axes) {
+                    const PackRay pr(wr[k], pre[k].tmin);
+                    for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe && !hit; ++p)
+                        hit = test_pack(B, p, pr, P.limit[k], stop);
+                }
+                if (!hit && S_) hit = spheres_in_leaf(B, first, count, pre[k], P.limit[k], [](float, int32_t) { return true; });
+                if (hit) hit_bits |= 1u << k;
+            }
+            for (uint32_t h = hit_bits; h; h &= h - 1) out[__builtin_ctz(h)] = true;
+            return hit_bits;
+        };
+        bvh8_traverse_packet(B.bvh, P, leaf);
+        return true;
+    }
+#endif
+    (void)rays; (void)mask; (void)out;
+    return false;
+}
+
+// Closest hits of rays [b, e): ray_at(i) -> Ray<Real>; f(i, ray, rec) for every ray, in index
+// order. With packets, whole packets of kPacket consecutive rays try intersect_packet first.
+// Returns the number of rays traced in packets (a statistic; the records do not depend on it).
+template <typename Real, typename RayAt, typename F>
+size_t intersect_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask, bool packets, RayAt &&ray_at, F &&f) {
+    Ray<Real> rays[kPacket];
+    HitRecord<Real> recs[kPacket];
+    size_t i = b, in_packets = 0;
+    for (; packets && i + kPacket <= e; i += kPacket) {
+        for (int k = 0; k < kPacket; ++k) rays[k] = ray_at(i + size_t(k));
+        if (tr.intersect_packet(rays, mask, recs)) in_packets += kPacket;
+        else
+            for (int k = 0; k < kPacket; ++k) recs[k] = tr.intersect(rays[k], mask);
+        for (int k = 0; k < kPacket; ++k) f(i + size_t(k), rays[k], recs[k]);
+    }
+    for (; i < e; ++i) {
+        const Ray<Real> ray = ray_at(i);
+        f(i, ray, tr.intersect(ray, mask));
+    }
+    return in_packets;
+}
+
+// Occlusion of rays [b, e) into out[i], packets where they apply; returns the rays traced in packets.
+template <typename Real, typename RayAt>
+size_t occluded_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask, bool packets, RayAt &&ray_at, bool *out) {
+    Ray<Real> rays[kPacket];
+    size_t i = b, in_packets = 0;
+    for (; packets && i + kPacket <= e; i += kPacket) {
+        for (int k = 0; k < kPacket; ++k) rays[k] = ray_at(i + size_t(k));
+        if (tr.occluded_packet(rays, mask, out + i)) in_packets += kPacket;
+        else
+            for (int k = 0; k < kPacket; ++k) out[i + size_t(k)] = tr.occluded(rays[k], mask);
+    }
+    for (; i < e; ++i) out[i] = tr.occluded(ray_at(i), mask);
+    return in_packets;
+}
+
+}  // namespace rc

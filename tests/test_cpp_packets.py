@@ -1,0 +1,193 @@
+"""Coherent ray packets (cpp/frustum.h, cpp/tracer_packet.h): intersect, intersect_ids and
+occluded must give bit-identical results with packets on and off, on coherent batches (where
+the packet path is taken: asserted through last_packet_rays) and on batches salted with the
+hard cases that make a packet fall back (invalid rays, empty intervals, zero direction
+components, mixed signs, origins on surfaces), on scenes with triangles, spheres, planes and
+visibility masks. The ray-by-ray path is itself checked against the NumPy reference elsewhere
+(test_cpp_vs_reference.py, test_reference_crosscheck.py); here equality is exact, no tolerance:
+the packet path runs the same float operations per ray (frustum.h explains why its culling is
+conservative).
+"""
+import numpy as np
+import pytest
+
+from core_helpers import tracer
+from raycast_core import Material, SceneBuilder
+from raycast_core.scene import VIS_ALL, VIS_CAMERA, VIS_SHADOW
+
+
+def uv_sphere(nv, center=(0, 0, 0), r=1.0):
+    nu = 2 * nv
+    th = np.linspace(0, np.pi, nv + 1)[1:-1]
+    ph = np.linspace(0, 2 * np.pi, nu, endpoint=False)
+    t, p = np.meshgrid(th, ph, indexing="ij")
+    ring = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1).reshape(-1, 3)
+    v = np.concatenate([[[0, 0, 1.0]], ring, [[0, 0, -1.0]]]) * r + np.asarray(center, float)
+    j = np.arange(nu)
+    jn = (j + 1) % nu
+    f = [np.stack([np.zeros(nu, int), 1 + j, 1 + jn], 1)]
+    for i in range(nv - 2):
+        a, b = 1 + i * nu + j, 1 + i * nu + jn
+        f += [np.stack([a, a + nu, b], 1), np.stack([b, a + nu, b + nu], 1)]
+    last = 1 + (nv - 2) * nu
+    f.append(np.stack([last + j, np.full(nu, len(v) - 1), last + jn], 1))
+    return v, np.concatenate(f)
+
+
+def build(kind):
+    b = SceneBuilder()
+    b.add_material(Material())
+    b.add_object("mesh")
+    v, f = uv_sphere(40)
+    b.add_mesh(v, f)
+    if kind in ("mixed", "masked"):
+        # A second mesh sharing edges with nothing, analytic spheres and a floor plane.
+        b.add_object("cube-ish", visibility=(VIS_ALL & ~VIS_SHADOW) if kind == "masked" else VIS_ALL)
+        v2, f2 = uv_sphere(6, center=(1.6, 0.3, -0.4), r=0.5)
+        b.add_mesh(v2, f2, object_id=1)
+        b.add_object("balls")
+        b.add_sphere((-1.5, 0.2, 0.3), 0.45, object_id=2)
+        b.add_sphere((0.2, -1.6, 0.9), 0.3, object_id=2)
+        b.add_object("floor")
+        b.add_plane((0, 0, -1.2), (0, 0, 1), object_id=3)
+    return b.build()
+
+
+def camera(res, origin=(0.0, -3.5, 0.2), half=0.45):
+    x, y = np.meshgrid((np.arange(res) + 0.5) / res * 2 - 1, 1 - (np.arange(res) + 0.5) / res * 2)
+    d = np.stack([x.ravel() * half, np.ones(x.size), y.ravel() * half], 1)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o = np.tile(origin, (x.size, 1))
+    return o, d, np.zeros(x.size), np.full(x.size, np.inf)
+
+
+def secondary(tr, o, d, light=(2.0, -3.0, 2.5)):
+    """Shadow rays to a point light and mirror rays from the primary hits (offset along the
+    geometric normal, as the shader does), in pixel order."""
+    h = tr.intersect(o, d, 0, np.inf)
+    m = h.prim_id >= 0
+    n = h.geom_normal[m].astype(np.float64)
+    n *= np.where(np.sum(n * d[m], 1) > 0, -1.0, 1.0)[:, None]
+    p = h.position[m] + 1e-4 * n
+    sd = np.asarray(light) - p
+    dist = np.linalg.norm(sd, axis=1)
+    sd /= dist[:, None]
+    rd = d[m] - 2 * np.sum(d[m] * n, 1)[:, None] * n
+    return (p, sd, np.zeros(len(p)), dist), (p, rd, np.zeros(len(p)), np.full(len(p), np.inf))
+
+
+def salt(o, d, t0, t1, seed=1):
+    """Copies with hard cases spread over the batch: every 37th ray NaN, every 41st an empty
+    interval, every 43rd with a zero direction component, every 47th reversed (mixed signs),
+    every 53rd starting exactly on the unit sphere's surface point it points along."""
+    o, d, t0, t1 = (np.array(x, np.float64) for x in (o, d, t0, t1))
+    o[::37] = np.nan
+    t1[::41] = t0[::41]
+    d[::43, 0] = 0.0
+    d[::47] *= -1
+    d /= np.linalg.norm(np.nan_to_num(d), axis=1, keepdims=True) + (np.linalg.norm(np.nan_to_num(d), axis=1, keepdims=True) == 0)
+    o[::53] = -d[::53]
+    return o, d, t0, t1
+
+
+def both(tr, fn):
+    tr.packets = True
+    a = fn()
+    n = tr.last_packet_rays
+    tr.packets = False
+    b = fn()
+    assert tr.last_packet_rays == 0
+    tr.packets = True
+    return a, b, n
+
+
+def assert_same_hits(tr, o, d, t0, t1, mask=VIS_ALL):
+    fields = ("t", "prim_id", "object_id", "material", "bary", "position", "position_error",
+              "geom_normal", "shading_normal")
+    a, b, n_full = both(tr, lambda: tr.intersect(o, d, t0, t1, mask))
+    for f in fields:
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+    (ta, pa), (tb, pb), n_ids = both(tr, lambda: tr.intersect_ids(o, d, t0, t1, mask))
+    np.testing.assert_array_equal(ta, tb)
+    np.testing.assert_array_equal(pa, pb)
+    np.testing.assert_array_equal(ta, a.t)
+    assert n_ids == n_full
+    return n_full
+
+
+def packets_possible(tr):
+    return tr.bvh_info()["node_width"] == 8 and not tr.two_level
+
+
+@pytest.mark.parametrize("kind", ["mesh", "mixed", "masked"])
+def test_packets_match_ray_by_ray(kind):
+    tr = tracer(build(kind), precision="float32", threads=2)
+    o, d, t0, t1 = camera(192)
+    shadow, mirror = secondary(tr, o, d)
+    n_primary = assert_same_hits(tr, o, d, t0, t1)
+    n_mirror = assert_same_hits(tr, *mirror)
+    occ_a, occ_b, n_shadow = both(tr, lambda: tr.occluded(*shadow))
+    np.testing.assert_array_equal(occ_a, occ_b)
+    # Camera-only and shadow-only masks (in "masked" the shadow mask excludes object 1).
+    assert_same_hits(tr, o, d, t0, t1, VIS_CAMERA)
+    a, b, n_masked = both(tr, lambda: tr.occluded(*shadow, mask=VIS_SHADOW))
+    np.testing.assert_array_equal(a, b)
+    if packets_possible(tr) and kind != "masked":
+        # The coherent batches really took the packet path (most of their rays).
+        assert n_primary > 0.5 * len(o)
+        assert n_shadow > 0.3 * len(shadow[0])
+        assert n_mirror > 0
+    if kind == "masked":
+        # Objects with different visibility flags: the packet path needs uniform visibility
+        # (per-slot masks are only in the ray-by-ray leaf test), so everything ran ray by ray.
+        assert n_primary == n_mirror == n_shadow == n_masked == 0
+    assert np.count_nonzero(occ_a) > 0 and not occ_a.all()
+
+
+def test_packets_with_hard_cases_in_the_batch():
+    tr = tracer(build("mixed"), precision="float32", threads=1)
+    o, d, t0, t1 = salt(*camera(80))
+    n = assert_same_hits(tr, o, d, t0, t1)
+    occ_a, occ_b, _ = both(tr, lambda: tr.occluded(o, d, t0, np.minimum(t1, 5.0)))
+    np.testing.assert_array_equal(occ_a, occ_b)
+    if packets_possible(tr):
+        # Packets holding a salted ray fall back; the clean ones still run as packets.
+        assert 0 < n < len(o)
+
+
+def test_packets_far_from_the_origin_and_tiny_scene():
+    # The same mesh translated to 1e4 (float32 spacing ~1e-3 there) and shrunk to 1e-3 units:
+    # the frustum bounds are rounded like the per-ray tests, so nothing may change.
+    for scale, shift in ((1.0, 1e4), (1e-3, 0.0)):
+        b = SceneBuilder()
+        b.add_material(Material())
+        b.add_object("mesh")
+        v, f = uv_sphere(30)
+        b.add_mesh(v * scale + shift, f)
+        tr = tracer(b.build(), precision="float32")
+        o, d, t0, t1 = camera(64, origin=(shift, shift - 3.5 * scale, shift), half=0.4)
+        n = assert_same_hits(tr, o, d, t0, t1)
+        h = tr.intersect(o, d, t0, t1)
+        assert np.count_nonzero(h.prim_id >= 0) > 100
+        if packets_possible(tr):
+            assert n > 0
+
+
+@pytest.mark.parametrize("settings", [dict(precision="float64"), dict(triangle_test="moller_trumbore")])
+def test_packet_path_does_not_apply(settings):
+    tr = tracer(build("mesh"), threads=1, **settings)
+    o, d, t0, t1 = camera(48)
+    tr.intersect(o, d, t0, t1)
+    assert tr.last_packet_rays == 0
+    tr.occluded(o, d, t0, t1)
+    assert tr.last_packet_rays == 0
+
+
+def test_incoherent_rays_are_traced_one_by_one():
+    tr = tracer(build("mesh"), precision="float32")
+    rng = np.random.default_rng(7)
+    o = rng.uniform(-1.5, 1.5, (4096, 3))
+    d = rng.normal(size=(4096, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    n = assert_same_hits(tr, o, d, np.zeros(4096), np.full(4096, np.inf))
+    assert n == 0
