@@ -97,9 +97,10 @@ class CppTracer:
 
     @property
     def packets(self) -> bool:
-        """Coherent ray packets in ``intersect``, ``intersect_ids`` and ``occluded`` (default on):
-        runs of 16 consecutive coherent rays traverse the BVH together (cpp/frustum.h). Results are
-        bit-identical either way; off forces the ray-by-ray path (tests compare the two)."""
+        """Coherent ray packets in ``intersect``, ``intersect_ids``, ``occluded`` and for the
+        camera rays of ``shade`` (default on): runs of 16 consecutive coherent rays traverse the BVH
+        together (cpp/frustum.h). Results are bit-identical either way; off forces the ray-by-ray
+        path (tests compare the two)."""
         return bool(self._core.packets)
 
     @packets.setter
@@ -108,8 +109,8 @@ class CppTracer:
 
     @property
     def last_packet_rays(self) -> int:
-        """How many rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` call traced in
-        packets (0 where the packet path does not apply: float64, two-level, Moller-Trumbore, no
+        """How many rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` / ``shade``
+        call traced in packets (0 where the packet path does not apply: float64, two-level, Moller-Trumbore, no
         AVX2, masked-out objects, or incoherent rays)."""
         return int(self._core.last_packet_rays)
 

@@ -191,3 +191,33 @@ def test_incoherent_rays_are_traced_one_by_one():
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     n = assert_same_hits(tr, o, d, np.zeros(4096), np.full(4096, np.inf))
     assert n == 0
+
+
+def test_shade_camera_packets_match():
+    """shade() traces its camera rays in packets: radiance, first-hit passes and ray counts must
+    not change (a mirror, glass, two lights and every effect on)."""
+    from raycast_core import Light
+    from raycast_core.plan import EffectPlan
+    b = SceneBuilder()
+    b.add_material(Material())
+    b.add_material(Material(name="mirror", kind="conductor", color=(0.9, 0.9, 0.9)))
+    b.add_material(Material(name="glass", kind="dielectric", ior=1.5, color=(1, 1, 1)))
+    b.add_object("mesh")
+    v, f = uv_sphere(30)
+    b.add_mesh(v, f, material=1)
+    b.add_object("ball")
+    b.add_sphere((-1.5, 0.2, 0.3), 0.45, material=2, object_id=1)
+    b.add_object("floor")
+    b.add_plane((0, 0, -1.2), (0, 0, 1), object_id=2)
+    b.add_light(Light(kind="point", position=(2.0, -3.0, 2.5), radiance=(40, 40, 40)))
+    b.add_light(Light(kind="sun", direction=(0.3, 0.2, -0.93), radiance=(1, 1, 1)))
+    tr = tracer(b.build(), precision="float32", threads=2)
+    plan = EffectPlan(shadows=True, shadow_lights=np.array([True, True]), reflection=True, refraction=True,
+                      max_depth=4)
+    o, d, t0, t1 = camera(128)
+    a, c, n = both(tr, lambda: tr.shade(o, d, t0, t1, plan))
+    for f in ("radiance", "hit", "t", "position", "normal", "object_id", "material"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(c, f), err_msg=f)
+    assert a.counts == c.counts and a.counts["reflection"] > 0 and a.counts["refraction"] > 0
+    if packets_possible(tr):
+        assert n > 0.5 * len(o)

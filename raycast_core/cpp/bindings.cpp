@@ -15,9 +15,10 @@
 //                                          (bit-identical t and prim_id), without the surface
 //                                          record (for shadow-type queries and benchmarks)
 //   .occluded(o, d, tmin, tmax, mask) -> (N,) bool
-//   .packets (bool, read/write, default True): coherent packets in the three queries above
-//                                          (tracer_packet.h; results identical either way);
-//   .last_packet_rays (int): rays the last of those queries traced in packets
+//   .packets (bool, read/write, default True): coherent packets in the three queries above and
+//                                          for shade's camera rays (tracer_packet.h; results
+//                                          identical either way);
+//   .last_packet_rays (int): rays the last of those calls traced in packets
 //   .shade(o, d, tmin, tmax, shadows, shadow_lights, reflection, refraction, max_depth)
 //        -> (radiance, hit, t, position, normal, object_id, material, counts dict)
 // Ray arrays must be in the tracer precision (the Python wrapper converts).
@@ -389,16 +390,19 @@ public:
         double *t = alloc<double>(n, std::numeric_limits<double>::infinity()), *pos = alloc<double>(3 * n, 0.0);
         int32_t *obj = alloc<int32_t>(n, -1), *mat = alloc<int32_t>(n, -1);
         std::vector<RayCounts> counts(size_t(parallel_workers(n, threads_)));
+        std::vector<size_t> np(counts.size(), 0);
         {
             nb::gil_scoped_release release;
             parallel_for(n, threads_, [&](size_t b, size_t e, int w) {
                 RayCounts &c = counts[size_t(w)];
-                for (size_t i = b; i < e; ++i) {
+                // Camera rays in packets where they apply (the same hits as ray by ray).
+                np[size_t(w)] += intersect_batch(*tracer_, b, e, kVisCamera, packets_, [&](size_t i) { return ray_at(r, i); },
+                                [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
                     FirstHit<Real> fh;
                     ++c.camera;
-                    const Vec3<Real> L = shader_->li(ray_at(r, i), 0, kVisCamera, plan, c, &fh);
+                    const Vec3<Real> L = shader_->li_hit(ray, rec, 0, plan, c, &fh);
                     for (int k = 0; k < 3; ++k) rad[3 * i + k] = float(L[k]);
-                    if (!fh.hit) continue;
+                    if (!fh.hit) return;
                     hit[i] = true;
                     t[i] = double(fh.t);
                     obj[i] = fh.object;
@@ -407,9 +411,10 @@ public:
                         pos[3 * i + k] = double(fh.p[k]);
                         nrm[3 * i + k] = float(fh.nsf[k]);
                     }
-                }
+                });
             });
         }
+        last_packet_rays_ = sum(np);
         RayCounts total;
         for (const RayCounts &c : counts) total += c;
         nb::dict cd;

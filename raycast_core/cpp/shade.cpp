@@ -165,7 +165,12 @@ Vec3<Real> Shader<Real>::direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, 
 template <typename Real>
 Vec3<Real> Shader<Real>::li(const Ray<Real> &ray, int depth, unsigned mask, const EffectPlanC &plan,
                             RayCounts &counts, FirstHit<Real> *first) const {
-    const HitRecord<Real> rec = tracer_.intersect(ray, mask);
+    return li_hit(ray, tracer_.intersect(ray, mask), depth, plan, counts, first);
+}
+
+template <typename Real>
+Vec3<Real> Shader<Real>::li_hit(const Ray<Real> &ray, const HitRecord<Real> &rec, int depth, const EffectPlanC &plan,
+                                RayCounts &counts, FirstHit<Real> *first) const {
     if (rec.prim < 0) return world_;
     const SurfaceHit<Real> h = tracer_.surface(ray, rec);
     if (!h.finite()) return world_;                // overflowed record: a miss, as in intersect

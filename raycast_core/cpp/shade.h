@@ -91,6 +91,10 @@ public:
     // Radiance along `ray` (a camera ray when depth == 0); fills *first when given.
     Vec3<Real> li(const Ray<Real> &ray, int depth, unsigned mask, const EffectPlanC &plan, RayCounts &counts,
                   FirstHit<Real> *first) const;
+    // The same with the closest hit of `ray` already found (rec = tracer.intersect(ray, mask), e.g.
+    // by a packet of camera rays, tracer_packet.h).
+    Vec3<Real> li_hit(const Ray<Real> &ray, const HitRecord<Real> &rec, int depth, const EffectPlanC &plan,
+                      RayCounts &counts, FirstHit<Real> *first) const;
 
     size_t num_lights() const { return lights_.size(); }
 
