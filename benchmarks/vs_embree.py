@@ -2,8 +2,10 @@
 
 Same UV-sphere meshes (1k .. 1M triangles) in both, the same float32 ray batches (common.ray_batches:
 primary, shadow to a point light, reflection, incoherent), 1 and 2 threads, best of N. Closest-hit
-batches are timed twice: `intersect` (the full surface record) and `intersect_ids` (t and prim_id
-only, what Embree's run() returns: ids). Hit counts
+batches are timed twice on each side: ids (ours `intersect_ids`: t and prim_id; Embree `run()`:
+primID) and full record (ours `intersect`; Embree `run(output=1)`: tfar, u, v, Ng, ids). Ours is
+timed with coherent packets (the default; the share of rays traced in packets is printed) and
+ray by ray (`tracer.packets = False`); both give the same results bit for bit. Hit counts
 are checked to agree (a few grazing rays may differ between two watertight-ish tests; the count of
 differing rays is printed). Embree is driven through embreex's single-ray API (rtcIntersect1 /
 rtcOccluded1 in a Cython loop); embreex holds the GIL in run() (measured: two Python
@@ -40,17 +42,20 @@ class EmbreeRunner:
         TriangleMesh(self.scene, np.ascontiguousarray(verts, np.float32), np.ascontiguousarray(faces, np.int32))
         self.scene.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1.0]], np.float32))  # commit (build)
 
-    def run(self, o, d, tmax, occluded: bool, threads: int):
+    def run(self, o, d, tmax, occluded: bool, threads: int, output: bool = False):
+        """primID per ray (-1: miss); output=True (closest hit only): embreex's full record
+        (tfar, u, v, Ng, primID, geomID), the closest match to our `intersect`."""
         query = "OCCLUDED" if occluded else "INTERSECT"
         dists = np.ascontiguousarray(np.where(np.isfinite(tmax), tmax, 1e30), np.float32)
+        kw = {"output": 1} if output and not occluded else {}
         if threads <= 1:
-            return self.scene.run(o, d, dists=dists.copy(), query=query)
+            return self.scene.run(o, d, dists=dists.copy(), query=query, **kw)
         parts = np.array_split(np.arange(len(o)), threads)
         out = [None] * threads
 
         def work(k):
             i = parts[k]
-            out[k] = self.scene.run(o[i], d[i], dists=dists[i].copy(), query=query)
+            out[k] = self.scene.run(o[i], d[i], dists=dists[i].copy(), query=query, **kw)
         ts = [threading.Thread(target=work, args=(k,)) for k in range(threads)]
         for t in ts:
             t.start()
@@ -68,13 +73,13 @@ def _worker_init(verts, faces):
 
 def _worker_trace(job):
     import time
-    o, d, t1, occl, reps, barrier_t = job
+    o, d, t1, occl, output, reps, barrier_t = job
     while time.time() < barrier_t:  # start both workers together
         pass
     best = np.inf
     for _ in range(reps):
         t0 = time.perf_counter()
-        _WORKER["emb"].run(o, d, t1, occl, 1)
+        _WORKER["emb"].run(o, d, t1, occl, 1, output)
         best = min(best, time.perf_counter() - t0)
     return best
 
@@ -88,11 +93,11 @@ class EmbreePool:
         self.n = n
         self.pool = mp.get_context("fork").Pool(n, _worker_init, (verts, faces))
 
-    def rate(self, o, d, t1, occl, reps):
+    def rate(self, o, d, t1, occl, reps, output=False):
         import time
         parts = np.array_split(np.arange(len(o)), self.n)
         start = time.time() + 0.2
-        ts = self.pool.map(_worker_trace, [(o[i], d[i], t1[i], occl, reps, start) for i in parts])
+        ts = self.pool.map(_worker_trace, [(o[i], d[i], t1[i], occl, output, reps, start) for i in parts])
         return len(o) / max(ts) / 1e6
 
     def close(self):
@@ -139,47 +144,71 @@ def main(argv=None) -> int:
             n = len(o)
             for th in args.threads:
                 tracer.threads = th
-                if occl:
-                    ours_fn = lambda: tracer.occluded(o, d, t0, t1)  # noqa: E731
-                    ours_hit = tracer.occluded(o, d, t0, t1)
-                    ids = float("nan")
-                else:
-                    ours_fn = lambda: tracer.intersect(o, d, t0, t1)  # noqa: E731
-                    full = tracer.intersect(o, d, t0, t1)
-                    ours_hit = full.prim_id >= 0
-                    t_ids, p_ids = tracer.intersect_ids(o, d, t0, t1)
-                    assert np.array_equal(p_ids, full.prim_id) and np.array_equal(t_ids, full.t)
-                    ids = n / best_time(lambda: tracer.intersect_ids(o, d, t0, t1), reps) / 1e6
-                ours = n / best_time(ours_fn, reps) / 1e6
+                rate = lambda fn: n / best_time(fn, reps) / 1e6  # noqa: E731
+                row = {}
+                # Ours with packets (the default) and ray by ray (tracer.packets = False): the same
+                # results bit for bit (tests/test_cpp_packets.py), two speeds.
+                for packets in (True, False):
+                    tracer.packets = packets
+                    key = "" if packets else " 1by1"
+                    if occl:
+                        ours_hit = tracer.occluded(o, d, t0, t1)
+                        row["share"] = tracer.last_packet_rays / n if packets else row["share"]
+                        row["full" + key] = rate(lambda: tracer.occluded(o, d, t0, t1))
+                        row["ids" + key] = row["full" + key]
+                    else:
+                        full = tracer.intersect(o, d, t0, t1)
+                        if packets:
+                            row["share"] = tracer.last_packet_rays / n
+                        ours_hit = full.prim_id >= 0
+                        t_ids, p_ids = tracer.intersect_ids(o, d, t0, t1)
+                        assert np.array_equal(p_ids, full.prim_id) and np.array_equal(t_ids, full.t)
+                        row["full" + key] = rate(lambda: tracer.intersect(o, d, t0, t1))
+                        row["ids" + key] = rate(lambda: tracer.intersect_ids(o, d, t0, t1))
+                tracer.packets = True
                 if emb is not None:
                     # embreex returns primID (intersect) or 0 / -1 (occluded): -1 = no hit.
                     e_hit = emb.run(o, d, t1, occl, 1) != -1
                     diff = int(np.sum(e_hit != ours_hit))
                     if th == 1:
-                        er = n / best_time(lambda: emb.run(o, d, t1, occl, 1), reps) / 1e6
+                        e_ids = rate(lambda: emb.run(o, d, t1, occl, 1))
+                        e_full = e_ids if occl else rate(lambda: emb.run(o, d, t1, occl, 1, True))
                     else:  # embreex holds the GIL in run(): th processes
-                        er = pools[th].rate(o, d, t1, occl, reps)
+                        e_ids = pools[th].rate(o, d, t1, occl, reps)
+                        e_full = e_ids if occl else pools[th].rate(o, d, t1, occl, reps, True)
                 else:
-                    er, diff = float("nan"), -1
-                ids_s = "-" if occl else f"{ids:.2f}"
-                ids_r = "-" if occl else f"{ids / er:.2f}"
-                trace_rows.append((T, name, th, n, f"{ours:.2f}", ids_s, f"{er:.2f}", f"{ours / er:.2f}", ids_r,
+                    e_ids = e_full = float("nan")
+                    diff = -1
+                f2 = lambda x: f"{x:.2f}"  # noqa: E731
+                trace_rows.append((T, name, th, n, f"{row['share'] * 100:.0f}%",
+                                   f2(row["ids"]), f2(row["ids 1by1"]), f2(e_ids), f2(row["ids"] / e_ids),
+                                   f2(row["ids 1by1"] / e_ids),
+                                   "-" if occl else f2(row["full"]), "-" if occl else f2(e_full),
+                                   "-" if occl else f2(row["full"] / e_full),
                                    int(ours_hit.sum()), diff))
-                print(f"T={T} {name:>10} threads={th}: ours {ours:.2f} Mrays/s (ids only {ids_s}), embree {er:.2f}, "
-                      f"ratio {ours / er:.2f} (ids only {ids_r}), hits {int(ours_hit.sum())}, differing {diff}",
-                      flush=True)
+                print(f"T={T} {name:>10} threads={th}: ours {row['ids']:.2f} Mrays/s "
+                      f"({row['share'] * 100:.0f}% in packets; ray by ray {row['ids 1by1']:.2f}), embree {e_ids:.2f}: "
+                      f"ratio {row['ids'] / e_ids:.2f} (ray by ray {row['ids 1by1'] / e_ids:.2f})"
+                      + ("" if occl else f"; full record ours {row['full']:.2f} vs embree output=1 {e_full:.2f}: "
+                                         f"{row['full'] / e_full:.2f}")
+                      + f"; hits {int(ours_hit.sum())}, differing {diff}", flush=True)
         for p in pools.values():
             p.close()
     md = ["# Our core vs Embree (embreex, robust)", "", f"machine: {machine()}", "",
           "## BVH build (ours: CppTracer construction incl. conversion; Embree: scene + mesh + commit)", "",
           markdown_table(["triangles", "threads (ours)", "ours ms", "embree ms", "embree/ours (>1: we are faster)"],
                          build_rows), "",
-          "## Trace throughput (float32, best of %d)" % reps, "",
-          "ours: `intersect` (full surface record: 9 arrays) or `occluded` (shadow); ids only: "
-          "`intersect_ids` (t and prim_id, bit-identical to `intersect`'s), the closer match to Embree's "
-          "`run()`, which returns only primitive ids.", "",
-          markdown_table(["triangles", "rays", "threads", "N", "ours Mrays/s", "ours ids only", "embree Mrays/s (N>1: N processes)",
-                          "ours/embree", "ids only/embree", "hits (ours)", "hit/miss differing"], trace_rows), ""]
+          "## Trace throughput (float32, best of %d, Mrays/s)" % reps, "",
+          "Same results compared two ways. **ids**: ours `intersect_ids` (t and prim_id, bit-identical "
+          "to `intersect`'s) or `occluded`, vs Embree's `run()` (primID, or 0/-1 for occlusion): the "
+          "same output. **full**: ours `intersect` (t, ids, barycentrics, position with error bound, "
+          "geometric and shading normals, object, material) vs Embree `run(output=1)` (tfar, u, v, "
+          "unnormalised Ng, primID, geomID). Ours runs coherent packets of 16 rays where they apply "
+          "(`packets`: share of rays; cpp/frustum.h) and ray by ray elsewhere; 'ray by ray' is the "
+          "same call with `tracer.packets = False`. Embree on N > 1 threads: N processes.", "",
+          markdown_table(["triangles", "rays", "threads", "N", "in packets", "ours ids", "ours ids ray by ray",
+                          "embree ids", "ours/embree", "ray by ray/embree", "ours full", "embree full",
+                          "full ours/embree", "hits (ours)", "hit/miss differing"], trace_rows), ""]
     path = write_out("vs_embree.md", "\n".join(md))
     print(f"wrote {path}")
     return 0
