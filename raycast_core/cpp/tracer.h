@@ -39,6 +39,7 @@
 #include "sphere.h"
 #include "threads.h"
 #include "triangle.h"
+#include "watertight8.h"
 
 namespace rc {
 

@@ -13,23 +13,9 @@
 namespace rc {
 
 #if RC_BVH_AVX2
-// a*b - c*d per lane as exact double products rounded once to float (edge_function(float)).
-RC_TARGET_AVX2 inline __m256 edge8(__m256 a, __m256 b, __m256 c, __m256 d) {
-    const auto half = [](__m128 a4, __m128 b4, __m128 c4, __m128 d4) RC_TARGET_AVX2 {
-        return _mm256_cvtpd_ps(_mm256_sub_pd(_mm256_mul_pd(_mm256_cvtps_pd(a4), _mm256_cvtps_pd(b4)),
-                                             _mm256_mul_pd(_mm256_cvtps_pd(c4), _mm256_cvtps_pd(d4))));
-    };
-    const __m128 lo = half(_mm256_castps256_ps128(a), _mm256_castps256_ps128(b), _mm256_castps256_ps128(c),
-                           _mm256_castps256_ps128(d));
-    const __m128 hi = half(_mm256_extractf128_ps(a, 1), _mm256_extractf128_ps(b, 1), _mm256_extractf128_ps(c, 1),
-                           _mm256_extractf128_ps(d, 1));
-    return _mm256_insertf128_ps(_mm256_castps128_ps256(lo), hi, 1);
-}
-
-// One triangle at a time against 8 rays per register: the watertight test of triangle.h with the
-// same float operations in the same order as test_pack (which is the scalar test lane by lane).
-// hit(k, t, id, b0, b1, b2, slot) for every hit; kAny: a ray that hit leaves ray_bits. Returns
-// the rays that hit.
+// One triangle at a time against 8 rays per register (watertight8.h: the scalar watertight test
+// lane by lane). hit(k, t, id, b0, b1, b2, slot) for every hit; kAny: a ray that hit leaves
+// ray_bits. Returns the rays that hit.
 template <typename Real>
 template <int K, bool kAny, typename Hit>
 RC_TARGET_AVX2 uint32_t Tracer<Real>::leaf_packet_avx2(const Blas &B, uint32_t first, unsigned count, uint32_t ray_bits,
@@ -37,71 +23,69 @@ RC_TARGET_AVX2 uint32_t Tracer<Real>::leaf_packet_avx2(const Blas &B, uint32_t f
     const auto &sh = P.sh;
     const int kx = P.kx, ky = P.ky, kz = P.kz;
     uint32_t hits = 0;
-    const __m256 zero = _mm256_setzero_ps();
-    const __m256 absmask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+    // Rays of the leaf spread over several registers but no more than 8 in all: gathered into one
+    // register (lane c = ray idx[c]; unused lanes repeat a ray and are masked off), so each
+    // triangle is tested once instead of once per register.
+    const int n_rays = __builtin_popcount(ray_bits);
+    const bool compact = K > 8 && n_rays <= 8 && (ray_bits & 0xFFu) != ray_bits;
+    alignas(32) int32_t idx[8];
+    Watertight8Ray cray;
+    unsigned lanes = 0;
+    if (compact) {
+        int m = 0;
+        for (uint32_t b = ray_bits; b; b &= b - 1) idx[m++] = __builtin_ctz(b);
+        lanes = (1u << m) - 1u;
+        for (; m < 8; ++m) idx[m] = idx[0];
+        const __m256i vi = _mm256_load_si256(reinterpret_cast<const __m256i *>(idx));
+        cray = Watertight8Ray{_mm256_i32gather_ps(sh[0], vi, 4), _mm256_i32gather_ps(sh[1], vi, 4),
+                              _mm256_i32gather_ps(sh[2], vi, 4), _mm256_i32gather_ps(sh[3], vi, 4),
+                              _mm256_i32gather_ps(sh[4], vi, 4), _mm256_i32gather_ps(sh[5], vi, 4),
+                              _mm256_i32gather_ps(P.tmin, vi, 4), _mm256_i32gather_ps(P.limit, vi, 4)};
+    }
     for (uint32_t s = first; s < first + count && ray_bits; ++s) {
         const TriPack4 &pk = B.packs[s / 4];
         const unsigned l = s % 4;
         const int32_t id = pk.id[l];
         if (id < 0) continue;  // a sphere slot (tested by the caller) or padding
-        const __m256 Ax = _mm256_set1_ps(pk.v[kx][l]), Ay = _mm256_set1_ps(pk.v[ky][l]), Az = _mm256_set1_ps(pk.v[kz][l]);
-        const __m256 Bx = _mm256_set1_ps(pk.v[3 + kx][l]), By = _mm256_set1_ps(pk.v[3 + ky][l]), Bz = _mm256_set1_ps(pk.v[3 + kz][l]);
-        const __m256 Cx = _mm256_set1_ps(pk.v[6 + kx][l]), Cy = _mm256_set1_ps(pk.v[6 + ky][l]), Cz = _mm256_set1_ps(pk.v[6 + kz][l]);
+        Watertight8Tri tri;
+        for (int c = 0; c < 3; ++c) {
+            tri.x[c] = _mm256_set1_ps(pk.v[3 * c + kx][l]);
+            tri.y[c] = _mm256_set1_ps(pk.v[3 * c + ky][l]);
+            tri.z[c] = _mm256_set1_ps(pk.v[3 * c + kz][l]);
+        }
+        alignas(32) float tt[8], b0[8], b1[8], b2[8];
+        Watertight8Hit h;
+        if (compact) {
+            unsigned ok = watertight8(tri, cray, lanes, h);
+            if (!ok) continue;
+            _mm256_store_ps(tt, h.t);
+            _mm256_store_ps(b0, h.b0);
+            _mm256_store_ps(b1, h.b1);
+            _mm256_store_ps(b2, h.b2);
+            if constexpr (kAny) lanes &= ~ok;
+            for (; ok; ok &= ok - 1) {
+                const int c = __builtin_ctz(ok), k = idx[c];
+                hits |= 1u << k;
+                if constexpr (kAny) ray_bits &= ~(1u << k);
+                hit(k, tt[c], id, b0[c], b1[c], b2[c], s);
+            }
+            // The hits lowered those rays' limits (closest hit): reload them.
+            if constexpr (!kAny)
+                cray.limit = _mm256_i32gather_ps(P.limit, _mm256_load_si256(reinterpret_cast<const __m256i *>(idx)), 4);
+            continue;
+        }
         for (int j = 0; j < K; j += 8) {
             unsigned ok = (ray_bits >> j) & 0xFFu;
             if (!ok) continue;
-            const __m256 ox = _mm256_load_ps(sh[0] + j), oy = _mm256_load_ps(sh[1] + j), oz = _mm256_load_ps(sh[2] + j);
-            const __m256 Sx = _mm256_load_ps(sh[3] + j), Sy = _mm256_load_ps(sh[4] + j), Sz = _mm256_load_ps(sh[5] + j);
-            const __m256 az = _mm256_sub_ps(Az, oz), bz = _mm256_sub_ps(Bz, oz), cz = _mm256_sub_ps(Cz, oz);
-            const __m256 ax = _mm256_add_ps(_mm256_sub_ps(Ax, ox), _mm256_mul_ps(Sx, az));
-            const __m256 ay = _mm256_add_ps(_mm256_sub_ps(Ay, oy), _mm256_mul_ps(Sy, az));
-            const __m256 bx = _mm256_add_ps(_mm256_sub_ps(Bx, ox), _mm256_mul_ps(Sx, bz));
-            const __m256 by = _mm256_add_ps(_mm256_sub_ps(By, oy), _mm256_mul_ps(Sy, bz));
-            const __m256 cx = _mm256_add_ps(_mm256_sub_ps(Cx, ox), _mm256_mul_ps(Sx, cz));
-            const __m256 cy = _mm256_add_ps(_mm256_sub_ps(Cy, oy), _mm256_mul_ps(Sy, cz));
-            const __m256 e0 = edge8(bx, cy, by, cx), e1 = edge8(cx, ay, cy, ax), e2 = edge8(ax, by, ay, bx);
-            const __m256 neg = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(e0, zero, _CMP_LT_OQ), _mm256_cmp_ps(e1, zero, _CMP_LT_OQ)),
-                                            _mm256_cmp_ps(e2, zero, _CMP_LT_OQ));
-            const __m256 pos = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(e0, zero, _CMP_GT_OQ), _mm256_cmp_ps(e1, zero, _CMP_GT_OQ)),
-                                            _mm256_cmp_ps(e2, zero, _CMP_GT_OQ));
-            const __m256 det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
-            ok &= unsigned(_mm256_movemask_ps(_mm256_andnot_ps(_mm256_and_ps(neg, pos), _mm256_cmp_ps(det, zero, _CMP_NEQ_UQ))));
+            const Watertight8Ray ray{_mm256_load_ps(sh[0] + j), _mm256_load_ps(sh[1] + j), _mm256_load_ps(sh[2] + j),
+                                     _mm256_load_ps(sh[3] + j), _mm256_load_ps(sh[4] + j), _mm256_load_ps(sh[5] + j),
+                                     _mm256_load_ps(P.tmin + j), _mm256_load_ps(P.limit + j)};
+            ok = watertight8(tri, ray, ok, h);
             if (!ok) continue;
-            const __m256 z0 = _mm256_mul_ps(az, Sz), z1 = _mm256_mul_ps(bz, Sz), z2 = _mm256_mul_ps(cz, Sz);
-            const __m256 ts = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(e0, z0), _mm256_mul_ps(e1, z1)), _mm256_mul_ps(e2, z2));
-            const __m256 inv = _mm256_div_ps(_mm256_set1_ps(1.0f), det);
-            const __m256 t = _mm256_mul_ps(ts, inv);
-            ok &= unsigned(_mm256_movemask_ps(_mm256_and_ps(_mm256_cmp_ps(t, _mm256_load_ps(P.tmin + j), _CMP_GT_OQ),
-                                                            _mm256_cmp_ps(t, _mm256_load_ps(P.limit + j), _CMP_LT_OQ))));
-            if (!ok) continue;
-            const __m256 max_zt = _mm256_max_ps(_mm256_and_ps(z0, absmask), _mm256_max_ps(_mm256_and_ps(z1, absmask), _mm256_and_ps(z2, absmask)));
-            const __m256 delta_z = _mm256_mul_ps(_mm256_set1_ps(gamma<float>(3)), max_zt);
-            const unsigned fast = unsigned(_mm256_movemask_ps(_mm256_cmp_ps(_mm256_min_ps(_mm256_min_ps(z0, z1), z2), delta_z, _CMP_GT_OQ)));
-            if ((ok & fast) != ok) {
-                const __m256 max_xt = _mm256_max_ps(_mm256_and_ps(ax, absmask), _mm256_max_ps(_mm256_and_ps(bx, absmask), _mm256_and_ps(cx, absmask)));
-                const __m256 max_yt = _mm256_max_ps(_mm256_and_ps(ay, absmask), _mm256_max_ps(_mm256_and_ps(by, absmask), _mm256_and_ps(cy, absmask)));
-                const __m256 delta_x = _mm256_mul_ps(_mm256_set1_ps(gamma<float>(5)), _mm256_add_ps(max_xt, max_zt));
-                const __m256 delta_y = _mm256_mul_ps(_mm256_set1_ps(gamma<float>(5)), _mm256_add_ps(max_yt, max_zt));
-                const __m256 delta_e = _mm256_mul_ps(
-                    _mm256_set1_ps(2.0f),
-                    _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(gamma<float>(2)), max_xt), max_yt),
-                                                _mm256_mul_ps(delta_y, max_xt)),
-                                  _mm256_mul_ps(delta_x, max_yt)));
-                const __m256 max_e = _mm256_max_ps(_mm256_and_ps(e0, absmask), _mm256_max_ps(_mm256_and_ps(e1, absmask), _mm256_and_ps(e2, absmask)));
-                const __m256 delta_t = _mm256_mul_ps(
-                    _mm256_mul_ps(_mm256_set1_ps(3.0f),
-                                  _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(gamma<float>(3)), max_e), max_zt),
-                                                              _mm256_mul_ps(delta_e, max_zt)),
-                                                _mm256_mul_ps(delta_z, max_e))),
-                    _mm256_and_ps(inv, absmask));
-                ok &= fast | unsigned(_mm256_movemask_ps(_mm256_cmp_ps(t, delta_t, _CMP_NLE_UQ)));
-                if (!ok) continue;
-            }
-            alignas(32) float tt[8], b0[8], b1[8], b2[8];
-            _mm256_store_ps(tt, t);
-            _mm256_store_ps(b0, _mm256_mul_ps(e0, inv));
-            _mm256_store_ps(b1, _mm256_mul_ps(e1, inv));
-            _mm256_store_ps(b2, _mm256_mul_ps(e2, inv));
+            _mm256_store_ps(tt, h.t);
+            _mm256_store_ps(b0, h.b0);
+            _mm256_store_ps(b1, h.b1);
+            _mm256_store_ps(b2, h.b2);
             hits |= uint32_t(ok) << j;
             if constexpr (kAny) ray_bits &= ~(uint32_t(ok) << j);
             for (; ok; ok &= ok - 1) {
