@@ -39,7 +39,12 @@ def build(kind):
     b.add_material(Material())
     b.add_object("mesh")
     v, f = uv_sphere(40)
-    b.add_mesh(v, f)
+    b.add_mesh(v, f if kind != "interleaved" else f[0::2])
+    if kind == "interleaved":
+        # The same sphere split into two objects by face parity, the second hidden from shadow
+        # rays: every leaf mixes both, so visibility must be checked per slot, not only per node.
+        b.add_object("odd faces", visibility=VIS_ALL & ~VIS_SHADOW)
+        b.add_mesh(v, f[1::2], object_id=1)
     if kind in ("mixed", "masked"):
         # A second mesh sharing edges with nothing, analytic spheres and a floor plane.
         b.add_object("cube-ish", visibility=(VIS_ALL & ~VIS_SHADOW) if kind == "masked" else VIS_ALL)
@@ -119,7 +124,7 @@ def packets_possible(tr):
     return tr.bvh_info()["node_width"] == 8 and not tr.two_level
 
 
-@pytest.mark.parametrize("kind", ["mesh", "mixed", "masked"])
+@pytest.mark.parametrize("kind", ["mesh", "mixed", "masked", "interleaved"])
 def test_packets_match_ray_by_ray(kind):
     tr = tracer(build(kind), precision="float32", threads=2)
     o, d, t0, t1 = camera(192)
@@ -132,16 +137,19 @@ def test_packets_match_ray_by_ray(kind):
     assert_same_hits(tr, o, d, t0, t1, VIS_CAMERA)
     a, b, n_masked = both(tr, lambda: tr.occluded(*shadow, mask=VIS_SHADOW))
     np.testing.assert_array_equal(a, b)
-    if packets_possible(tr) and kind != "masked":
-        # The coherent batches really took the packet path (most of their rays).
+    if packets_possible(tr):
+        # The coherent batches really took the packet path (most of their rays), also where
+        # objects differ in visibility ("masked": children and slots are checked against the mask).
         assert n_primary > 0.5 * len(o)
         assert n_shadow > 0.3 * len(shadow[0])
+        assert n_masked > 0.3 * len(shadow[0])
         assert n_mirror > 0
-    if kind == "masked":
-        # Objects with different visibility flags: the packet path needs uniform visibility
-        # (per-slot masks are only in the ray-by-ray leaf test), so everything ran ray by ray.
-        assert n_primary == n_mirror == n_shadow == n_masked == 0
     assert np.count_nonzero(occ_a) > 0 and not occ_a.all()
+    all_a, all_b, _ = both(tr, lambda: tr.occluded(*shadow, mask=VIS_ALL))
+    np.testing.assert_array_equal(all_a, all_b)
+    if kind in ("masked", "interleaved"):
+        # Object 1 hides from shadow rays: it occludes some rays under VIS_ALL only.
+        assert np.count_nonzero(a) < np.count_nonzero(all_a)
 
 
 def test_packets_with_hard_cases_in_the_batch():

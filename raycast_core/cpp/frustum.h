@@ -154,11 +154,13 @@ RC_TARGET_AVX2 inline __m256 upper_product(__m256 xl, __m256 xh, __m256 il, __m2
     return _mm256_mul_ps(xl, _mm256_blendv_ps(il, ih, _mm256_cmp_ps(xl, zero, _CMP_GE_OQ)));
 }
 
-// Front-to-back traversal of bvh.wide8 by packet p (every primitive visible: the caller checks
-// bvh.uniform_vis). leaf(first, count, rays) -> mask of rays that are finished (any hit; 0 for
-// closest hit, which lowers p.limit instead). Children are ordered by their frustum entry bound.
-template <int K, typename Leaf>
-RC_TARGET_AVX2 void bvh8_traverse_packet(const Bvh &bvh, Packet<K> &p, Leaf &leaf) {
+// Front-to-back traversal of bvh.wide8 by packet p. kCheckVis: children whose visibility flags
+// miss `mask` are skipped (as bvh8_traverse<true>; false when every primitive is visible to the
+// query, bvh.uniform_vis & mask). leaf(first, count, rays) -> mask of rays that are finished (any
+// hit; 0 for closest hit, which lowers p.limit instead). Children are ordered by their frustum
+// entry bound.
+template <int K, bool kCheckVis, typename Leaf>
+RC_TARGET_AVX2 void bvh8_traverse_packet(const Bvh &bvh, Packet<K> &p, unsigned mask, Leaf &leaf) {
     const Bvh8Node *N = bvh.wide8.data();
     struct Entry {
         uint32_t ref;
@@ -226,6 +228,11 @@ RC_TARGET_AVX2 void bvh8_traverse_packet(const Bvh &bvh, Packet<K> &p, Leaf &lea
             alignas(32) float te[8];
             _mm256_store_ps(te, L);
             unsigned bits = unsigned(_mm256_movemask_ps(_mm256_cmp_ps(L, U, _CMP_LE_OQ)));
+            if constexpr (kCheckVis) {
+                unsigned vis = 0;
+                for (int c = 0; c < 8; ++c) vis |= unsigned((n.vis[c] & mask) != 0) << c;
+                bits &= vis;
+            }
             if (bits) {
                 // Nearest child next, the others pushed far to near (bvh.h order_children).
                 const uint32_t node = cur.ref;

@@ -348,9 +348,10 @@ private:
     // The triangles of leaf slots [first, first + count) against the packet rays in ray_bits, rays
     // in the AVX lanes (tracer_packet.h): test_pack's arithmetic, lane by lane, for packets whose
     // rays share the permutation (P.shared_axes).
+    // vis_mask != 0: only slots visible to it are tested.
     template <int K, bool kAny, typename Hit>
     RC_TARGET_AVX2 uint32_t leaf_packet_avx2(const Blas &B, uint32_t first, unsigned count, uint32_t ray_bits,
-                                             const Packet<K> &P, Hit &hit) const;
+                                             const Packet<K> &P, unsigned vis_mask, Hit &hit) const;
 #endif
     template <int K>
     bool packet_setup(const Ray<Real> *rays, unsigned mask, Packet<K> &P) const;
@@ -391,7 +392,7 @@ private:
                     bvh_traverse(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) {
                         for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
                             test_pack(B, p, pr, limit, hit);
-                        if (S_) spheres_in_leaf(B, first, count, r, limit, [&](Real t, int32_t id) { accept(t, base + id, 0, 0, 0, UINT32_MAX, uint32_t(bi)); return false; });
+                        if (S_) spheres_in_leaf(B, first, count, r, limit, mask, [&](Real t, int32_t id) { accept(t, base + id, 0, 0, 0, UINT32_MAX, uint32_t(bi)); return false; });
                         return false;
                     });
                     return false;
@@ -426,11 +427,12 @@ private:
         }
     }
 
-    // The sphere slots of a leaf (all visible: the uniform-visibility path); hit(t, id) -> stop.
+    // The sphere slots of a leaf visible to mask; hit(t, id) -> stop.
     template <typename Hit>
-    bool spheres_in_leaf(const Blas &B, uint32_t first, unsigned count, const RayPre<Real> &r, const Real &limit, Hit &&hit) const {
+    bool spheres_in_leaf(const Blas &B, uint32_t first, unsigned count, const RayPre<Real> &r, const Real &limit,
+                         unsigned mask, Hit &&hit) const {
         for (size_t s = first; s < size_t(first) + count; ++s) {
-            if (size_t(B.slot_id[s]) < B.tri_end) continue;
+            if (size_t(B.slot_id[s]) < B.tri_end || !(B.slot_vis[s] & mask)) continue;
             const Real *g = &B.slot_geom[9 * s];
             Real t;
             if (intersect_sphere(opt_.sphere_test, r.o, r.d, load3<Real>(g), g[3], r.tmin, limit, t) && hit(t, B.slot_id[s]))
@@ -465,7 +467,7 @@ private:
                     return bvh_traverse(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) {
                         for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
                             if (test_pack(B, p, pr, limit, hit)) return true;
-                        return S_ && spheres_in_leaf(B, first, count, r, limit, [](Real, int32_t) { return true; });
+                        return S_ && spheres_in_leaf(B, first, count, r, limit, mask, [](Real, int32_t) { return true; });
                     });
                 }
             }

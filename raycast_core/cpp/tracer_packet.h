@@ -2,9 +2,10 @@
 // them: intersect_batch / occluded_batch run rays [b, e) in packets of kPacket rays where the
 // packet path applies and ray by ray elsewhere, with identical results either way.
 //
-// The packet path applies to float32 tracers with the 8-wide BVH (AVX2), one level, the
-// watertight triangle test and every primitive visible to the query (the 4-triangle leaf test of
-// tracer.h), for packets whose rays are all valid and coherent (make_packet). Per ray it runs the
+// The packet path applies to float32 tracers with the 8-wide BVH (AVX2), one level and the
+// watertight triangle test, for packets whose rays are all valid and coherent (make_packet).
+// Objects with different visibility flags are handled as in bvh8_traverse<true>: children and
+// slots whose flags miss the query mask are skipped. Per ray it runs the
 // same leaf tests, the same acceptance rule and the same plane tests as closest_impl / any_impl;
 // frustum.h explains why the set of leaves each ray tests can only grow. Included at the end of
 // tracer.h (member definitions).
@@ -19,7 +20,7 @@ namespace rc {
 template <typename Real>
 template <int K, bool kAny, typename Hit>
 RC_TARGET_AVX2 uint32_t Tracer<Real>::leaf_packet_avx2(const Blas &B, uint32_t first, unsigned count, uint32_t ray_bits,
-                                                       const Packet<K> &P, Hit &hit) const {
+                                                       const Packet<K> &P, unsigned vis_mask, Hit &hit) const {
     const auto &sh = P.sh;
     const int kx = P.kx, ky = P.ky, kz = P.kz;
     uint32_t hits = 0;
@@ -47,6 +48,7 @@ RC_TARGET_AVX2 uint32_t Tracer<Real>::leaf_packet_avx2(const Blas &B, uint32_t f
         const unsigned l = s % 4;
         const int32_t id = pk.id[l];
         if (id < 0) continue;  // a sphere slot (tested by the caller) or padding
+        if (vis_mask && !(B.slot_vis[s] & vis_mask)) continue;
         Watertight8Tri tri;
         for (int c = 0; c < 3; ++c) {
             tri.x[c] = _mm256_set1_ps(pk.v[3 * c + kx][l]);
@@ -100,7 +102,8 @@ RC_TARGET_AVX2 uint32_t Tracer<Real>::leaf_packet_avx2(const Blas &B, uint32_t f
 
 // Common to both packet queries: the tracer qualifies (see the file comment) and make_packet
 // accepts the rays. Per-ray RayPre / WatertightRay are only built where the leaf needs them:
-// spheres (RayPre) and packets whose rays do not share the dominant axis (ray by ray test_pack).
+// spheres (RayPre), packets whose rays do not share the dominant axis (ray by ray test_pack) and
+// scenes whose objects differ in visibility (ray by ray test_slot with the visibility check).
 template <typename Real>
 template <int K>
 bool Tracer<Real>::packet_setup(const Ray<Real> *rays, unsigned mask, Packet<K> &P) const {
@@ -108,7 +111,7 @@ bool Tracer<Real>::packet_setup(const Ray<Real> *rays, unsigned mask, Packet<K> 
     if constexpr (std::is_same_v<Real, float>) {
         if (two_level_ || opt_.triangle_test != TriangleTest::watertight) return false;
         const Bvh &bvh = blases_[0]->bvh;
-        if (bvh.wide8.empty() || !(bvh.uniform_vis & mask)) return false;
+        if (bvh.wide8.empty()) return false;
         const BBoxF &root = bvh.nodes[0].box;
         const float extent = std::max({root.hi[0] - root.lo[0], root.hi[1] - root.lo[1], root.hi[2] - root.lo[2]});
         return make_packet(rays, extent, P);
@@ -126,12 +129,16 @@ bool Tracer<Real>::intersect_packet(const Ray<Real> *rays, unsigned mask, HitRec
         Packet<K> P;
         if (!packet_setup(rays, mask, P)) return false;
         const Blas &B = *blases_[0];
+        // Objects differ in visibility and the mask excludes some: check per child and per slot.
+        const bool check_vis = !(B.bvh.uniform_vis & mask);
+        const unsigned vis_mask = check_vis ? mask : 0u;
         RayPre<float> pre[K];
         WatertightRay<float> wr[K];
-        for (int k = 0; k < K && (S_ || !P.shared_axes); ++k) {
+        for (int k = 0; k < K && (S_ || !P.shared_axes || check_vis); ++k) {
             pre[k] = RayPre<float>(rays[k]);
             wr[k] = WatertightRay<float>(rays[k].o, rays[k].d);
         }
+        const Slots S(B);
         HitRecord<float> best[K];
         auto accept = [&](int k, float t, int32_t id, float b0, float b1, float b2, uint32_t slot) {
             HitRecord<float> &h = best[k];
@@ -141,9 +148,18 @@ bool Tracer<Real>::intersect_packet(const Ray<Real> *rays, unsigned mask, HitRec
             }
         };
         auto leaf = [&](uint32_t first, unsigned count, uint32_t ray_bits) -> uint32_t {
-            if (P.shared_axes) leaf_packet_avx2<K, false>(B, first, count, ray_bits, P, accept);
+            if (P.shared_axes) leaf_packet_avx2<K, false>(B, first, count, ray_bits, P, vis_mask, accept);
             for (; ray_bits; ray_bits &= ray_bits - 1) {
                 const int k = __builtin_ctz(ray_bits);
+                if (!P.shared_axes && check_vis) {
+                    // closest_impl's general leaf loop (triangles and spheres, visibility per slot).
+                    for (size_t s = first; s < size_t(first) + count; ++s) {
+                        TriHit<float> h;
+                        if ((S.vis[s] & mask) && test_slot<TriangleTest::watertight>(S, s, pre[k], wr[k], P.limit[k], h))
+                            accept(k, h.t, S.id[s], h.b0, h.b1, h.b2, uint32_t(s));
+                    }
+                    continue;
+                }
                 if (!P.shared_axes) {
                     const PackRay pr(wr[k], pre[k].tmin);
                     auto hit = [&](float t, int32_t id, float b0, float b1, float b2, uint32_t slot) {
@@ -154,14 +170,15 @@ bool Tracer<Real>::intersect_packet(const Ray<Real> *rays, unsigned mask, HitRec
                         test_pack(B, p, pr, P.limit[k], hit);
                 }
                 if (S_)
-                    spheres_in_leaf(B, first, count, pre[k], P.limit[k], [&](float t, int32_t id) {
+                    spheres_in_leaf(B, first, count, pre[k], P.limit[k], mask, [&](float t, int32_t id) {
                         accept(k, t, id, 0, 0, 0, UINT32_MAX);
                         return false;
                     });
             }
             return 0u;
         };
-        bvh8_traverse_packet(B.bvh, P, leaf);
+        if (check_vis) bvh8_traverse_packet<K, true>(B.bvh, P, mask, leaf);
+        else bvh8_traverse_packet<K, false>(B.bvh, P, mask, leaf);
         for (int k = 0; k < K; ++k) {
             auto acc = [&](float t, int32_t id, float b0, float b1, float b2) { accept(k, t, id, b0, b1, b2, UINT32_MAX); };
             planes_closest(rays[k], mask, P.limit[k], acc);
@@ -193,35 +210,47 @@ bool Tracer<Real>::occluded_packet(const Ray<Real> *rays, unsigned mask, bool *o
             if (out[k]) P.active &= ~(1u << k);
         }
         if (!P.active) return true;
+        const bool check_vis = !(B.bvh.uniform_vis & mask);
+        const unsigned vis_mask = check_vis ? mask : 0u;
         RayPre<float> pre[K];
         WatertightRay<float> wr[K];
-        for (int k = 0; k < K && (S_ || !P.shared_axes); ++k) {
+        for (int k = 0; k < K && (S_ || !P.shared_axes || check_vis); ++k) {
             pre[k] = RayPre<float>(rays[k]);
             wr[k] = WatertightRay<float>(rays[k].o, rays[k].d);
         }
+        const Slots S(B);
         auto leaf = [&](uint32_t first, unsigned count, uint32_t ray_bits) -> uint32_t {
             uint32_t hit_bits = 0;
             if (P.shared_axes) {
                 auto none = [](int, float, int32_t, float, float, float, uint32_t) {};
-                hit_bits = leaf_packet_avx2<K, true>(B, first, count, ray_bits, P, none);
+                hit_bits = leaf_packet_avx2<K, true>(B, first, count, ray_bits, P, vis_mask, none);
                 ray_bits &= ~hit_bits;
             }
             auto stop = [](float, int32_t, float, float, float, uint32_t) { return true; };
             for (; ray_bits; ray_bits &= ray_bits - 1) {
                 const int k = __builtin_ctz(ray_bits);
                 bool hit = false;
+                if (!P.shared_axes && check_vis) {
+                    for (size_t s = first; s < size_t(first) + count && !hit; ++s) {
+                        TriHit<float> h;
+                        hit = (S.vis[s] & mask) && test_slot<TriangleTest::watertight>(S, s, pre[k], wr[k], P.limit[k], h);
+                    }
+                    if (hit) hit_bits |= 1u << k;
+                    continue;
+                }
                 if (!P.shared_axes) {
                     const PackRay pr(wr[k], pre[k].tmin);
                     for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe && !hit; ++p)
                         hit = test_pack(B, p, pr, P.limit[k], stop);
                 }
-                if (!hit && S_) hit = spheres_in_leaf(B, first, count, pre[k], P.limit[k], [](float, int32_t) { return true; });
+                if (!hit && S_) hit = spheres_in_leaf(B, first, count, pre[k], P.limit[k], mask, [](float, int32_t) { return true; });
                 if (hit) hit_bits |= 1u << k;
             }
             for (uint32_t h = hit_bits; h; h &= h - 1) out[__builtin_ctz(h)] = true;
             return hit_bits;
         };
-        bvh8_traverse_packet(B.bvh, P, leaf);
+        if (check_vis) bvh8_traverse_packet<K, true>(B.bvh, P, mask, leaf);
+        else bvh8_traverse_packet<K, false>(B.bvh, P, mask, leaf);
         return true;
     }
 #endif
