@@ -121,12 +121,18 @@ def assert_same_hits(tr, o, d, t0, t1, mask=VIS_ALL):
 
 
 def packets_possible(tr):
-    return tr.bvh_info()["node_width"] == 8 and not tr.two_level
+    return tr.bvh_info()["node_width"] == 8
 
 
+@pytest.mark.parametrize("two_level", [False, True])
 @pytest.mark.parametrize("kind", ["mesh", "mixed", "masked", "interleaved"])
-def test_packets_match_ray_by_ray(kind):
-    tr = tracer(build(kind), precision="float32", threads=2)
+def test_packets_match_ray_by_ray(kind, two_level):
+    from raycast_core import RenderSettings
+    from raycast_core.backend_cpp import CppTracer
+    # two_level: one BLAS per object run under a top-level BVH (the viewport's and animation's
+    # tracer); the packet traverses the top level with the same frustum test.
+    tr = CppTracer(build(kind), RenderSettings(precision="float32", threads=2), two_level=two_level)
+    assert tr.two_level == two_level
     o, d, t0, t1 = camera(192)
     shadow, mirror = secondary(tr, o, d)
     n_primary = assert_same_hits(tr, o, d, t0, t1)

@@ -355,6 +355,15 @@ private:
 #endif
     template <int K>
     bool packet_setup(const Ray<Real> *rays, unsigned mask, Packet<K> &P) const;
+    template <int K>
+    void per_ray_setup(const Ray<Real> *rays, unsigned mask, const Packet<K> &P, RayPre<Real> *pre,
+                       WatertightRay<Real> *wr) const;
+    template <int K, bool kAny, typename Accept>
+    uint32_t packet_blas(size_t bi, Packet<K> &P, const RayPre<Real> *pre, const WatertightRay<Real> *wr,
+                         unsigned mask, Accept &accept) const;
+    template <int K, bool kAny, typename Accept>
+    uint32_t packet_scene(Packet<K> &P, const RayPre<Real> *pre, const WatertightRay<Real> *wr, unsigned mask,
+                          Accept &accept) const;
 
     // kTwo: the two-level traversal (a separate instantiation, so that the single-level one is
     // the same code as without the top level).

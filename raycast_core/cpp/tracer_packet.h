@@ -2,8 +2,10 @@
 // them: intersect_batch / occluded_batch run rays [b, e) in packets of kPacket rays where the
 // packet path applies and ray by ray elsewhere, with identical results either way.
 //
-// The packet path applies to float32 tracers with the 8-wide BVH (AVX2), one level and the
-// watertight triangle test, for packets whose rays are all valid and coherent (make_packet).
+// The packet path applies to float32 tracers with 8-wide BVHs (AVX2) and the watertight triangle
+// test, one level or two (the top level is traversed by the same frustum test, its leaves hand the
+// rays that enter them to each BLAS), for packets whose rays are all valid and coherent
+// (make_packet).
 // Objects with different visibility flags are handled as in bvh8_traverse<true>: children and
 // slots whose flags miss the query mask are skipped. Per ray it runs the
 // same leaf tests, the same acceptance rule and the same plane tests as closest_impl / any_impl;
@@ -101,24 +103,143 @@ RC_TARGET_AVX2 uint32_t Tracer<Real>::leaf_packet_avx2(const Blas &B, uint32_t f
 #endif
 
 // Common to both packet queries: the tracer qualifies (see the file comment) and make_packet
-// accepts the rays. Per-ray RayPre / WatertightRay are only built where the leaf needs them:
-// spheres (RayPre), packets whose rays do not share the dominant axis (ray by ray test_pack) and
-// scenes whose objects differ in visibility (ray by ray test_slot with the visibility check).
+// accepts the rays (the origin spread is judged against the scene's root box).
 template <typename Real>
 template <int K>
 bool Tracer<Real>::packet_setup(const Ray<Real> *rays, unsigned mask, Packet<K> &P) const {
 #if RC_BVH_AVX2
     if constexpr (std::is_same_v<Real, float>) {
-        if (two_level_ || opt_.triangle_test != TriangleTest::watertight) return false;
-        const Bvh &bvh = blases_[0]->bvh;
-        if (bvh.wide8.empty()) return false;
-        const BBoxF &root = bvh.nodes[0].box;
+        (void)mask;
+        if (opt_.triangle_test != TriangleTest::watertight) return false;
+        const Bvh &top = two_level_ ? tlas_ : blases_[0]->bvh;
+        if (top.wide8.empty() || top.nodes.empty()) return false;
+        const BBoxF &root = top.nodes[0].box;
         const float extent = std::max({root.hi[0] - root.lo[0], root.hi[1] - root.lo[1], root.hi[2] - root.lo[2]});
         return make_packet(rays, extent, P);
     }
 #endif
     (void)rays; (void)mask; (void)P;
     return false;
+}
+
+// Per-ray RayPre / WatertightRay, built only where a leaf needs them (scalar divisions cost a
+// tenth of the packet time): spheres, rays that do not share the dominant axis (test_pack ray by
+// ray) and single-level scenes whose objects differ in visibility (the slot loop).
+template <typename Real>
+template <int K>
+void Tracer<Real>::per_ray_setup(const Ray<Real> *rays, unsigned mask, const Packet<K> &P, RayPre<Real> *pre,
+                                 WatertightRay<Real> *wr) const {
+    const bool slot_loop = !two_level_ && !(blases_[0]->bvh.uniform_vis & mask);
+    if (!S_ && P.shared_axes && !slot_loop) return;
+    for (int k = 0; k < K; ++k) {
+        pre[k] = RayPre<Real>(rays[k]);
+        wr[k] = WatertightRay<Real>(rays[k].o, rays[k].d);
+    }
+}
+
+// The packet (its rays in P.active) through one BLAS; kAny: returns the rays that hit (and
+// leave P.active), else the closest hits go to accept(k, t, global id, b0, b1, b2, slot, blas).
+// Per leaf: the AVX2 packet test when the rays share their dominant axis; otherwise, ray by ray,
+// test_pack (every slot visible) or closest_impl's slot loop with the visibility check.
+template <typename Real>
+template <int K, bool kAny, typename Accept>
+uint32_t Tracer<Real>::packet_blas(size_t bi, Packet<K> &P, const RayPre<Real> *pre, const WatertightRay<Real> *wr,
+                                   unsigned mask, Accept &accept) const {
+#if RC_BVH_AVX2
+    if constexpr (std::is_same_v<Real, float>) {
+        const Blas &B = *blases_[bi];
+        if (B.bvh.wide8.empty()) return 0;
+        const int32_t base = blas_base_[bi];
+        // Objects differ in visibility and the mask excludes some: check per child and per slot.
+        const bool check_vis = !(B.bvh.uniform_vis & mask);
+        const unsigned vis_mask = check_vis ? mask : 0u;
+        const Slots S(B);
+        uint32_t hits = 0;
+        auto hit_k = [&](int k, float t, int32_t id, float b0, float b1, float b2, uint32_t slot) {
+            if constexpr (!kAny) accept(k, t, base + id, b0, b1, b2, slot, uint32_t(bi));
+            else (void)t, (void)id, (void)b0, (void)b1, (void)b2, (void)slot, (void)k;
+        };
+        auto leaf = [&](uint32_t first, unsigned count, uint32_t ray_bits) -> uint32_t {
+            uint32_t done = 0;
+            if (P.shared_axes) {
+                done = leaf_packet_avx2<K, kAny>(B, first, count, ray_bits, P, vis_mask, hit_k);
+                if constexpr (kAny) ray_bits &= ~done;
+            }
+            for (; ray_bits; ray_bits &= ray_bits - 1) {
+                const int k = __builtin_ctz(ray_bits);
+                bool hit = false;
+                // The rest of kAny stops at the first hit; closest hit tests everything.
+                auto one = [&](float t, int32_t id, float b0, float b1, float b2, uint32_t slot) {
+                    hit = true;
+                    hit_k(k, t, id, b0, b1, b2, slot);
+                    return kAny;
+                };
+                if (!P.shared_axes && check_vis) {
+                    for (size_t s = first; s < size_t(first) + count && !(kAny && hit); ++s) {
+                        TriHit<float> h;
+                        if ((S.vis[s] & mask) && test_slot<TriangleTest::watertight>(S, s, pre[k], wr[k], P.limit[k], h))
+                            one(h.t, S.id[s], h.b0, h.b1, h.b2, uint32_t(s));
+                    }
+                } else {
+                    if (!P.shared_axes) {
+                        const PackRay pr(wr[k], pre[k].tmin);
+                        for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe && !(kAny && hit); ++p)
+                            test_pack(B, p, pr, P.limit[k], one);
+                    }
+                    if (S_ && !(kAny && hit))
+                        spheres_in_leaf(B, first, count, pre[k], P.limit[k], mask, [&](float t, int32_t id) {
+                            return one(t, id, 0, 0, 0, UINT32_MAX);
+                        });
+                }
+                if (kAny && hit) done |= 1u << k;
+            }
+            hits |= done;
+            return kAny ? done : 0u;
+        };
+        if (check_vis) bvh8_traverse_packet<K, true>(B.bvh, P, mask, leaf);
+        else bvh8_traverse_packet<K, false>(B.bvh, P, mask, leaf);
+        return hits;
+    }
+#endif
+    (void)bi; (void)P; (void)pre; (void)wr; (void)mask; (void)accept;
+    return 0;
+}
+
+// The packet through every BLAS it may reach: the single BLAS, or (two-level) a frustum traversal
+// of the top-level BVH whose leaves run packet_blas for their visible BLASes with the rays that
+// enter the leaf box. kAny: returns the rays that hit.
+template <typename Real>
+template <int K, bool kAny, typename Accept>
+uint32_t Tracer<Real>::packet_scene(Packet<K> &P, const RayPre<Real> *pre, const WatertightRay<Real> *wr, unsigned mask,
+                                    Accept &accept) const {
+#if RC_BVH_AVX2
+    if constexpr (std::is_same_v<Real, float>) {
+        if (!two_level_) return packet_blas<K, kAny>(0, P, pre, wr, mask, accept);
+        uint32_t hits = 0;
+        auto leaf = [&](uint32_t first, unsigned count, uint32_t ray_bits) -> uint32_t {
+            uint32_t done = 0;
+            for (uint32_t s = first; s < first + count && ray_bits; ++s) {
+                const uint32_t bi = tlas_ids_[tlas_.order[s]];
+                if (!(blas_vis_[bi] & mask)) continue;
+                const uint32_t saved = P.active;
+                P.active = ray_bits;
+                const uint32_t h = packet_blas<K, kAny>(bi, P, pre, wr, mask, accept);
+                P.active = saved;
+                if constexpr (kAny) {
+                    done |= h;
+                    ray_bits &= ~h;
+                }
+            }
+            hits |= done;
+            return done;
+        };
+        if (tlas_.uniform_vis & mask) bvh8_traverse_packet<K, false>(tlas_, P, mask, leaf);
+        else bvh8_traverse_packet<K, true>(tlas_, P, mask, leaf);
+        return hits;
+    }
+#endif
+    (void)P; (void)pre; (void)wr; (void)mask; (void)accept;
+    return 0;
 }
 
 template <typename Real>
@@ -128,59 +249,20 @@ bool Tracer<Real>::intersect_packet(const Ray<Real> *rays, unsigned mask, HitRec
         constexpr int K = kPacket;
         Packet<K> P;
         if (!packet_setup(rays, mask, P)) return false;
-        const Blas &B = *blases_[0];
-        // Objects differ in visibility and the mask excludes some: check per child and per slot.
-        const bool check_vis = !(B.bvh.uniform_vis & mask);
-        const unsigned vis_mask = check_vis ? mask : 0u;
         RayPre<float> pre[K];
         WatertightRay<float> wr[K];
-        for (int k = 0; k < K && (S_ || !P.shared_axes || check_vis); ++k) {
-            pre[k] = RayPre<float>(rays[k]);
-            wr[k] = WatertightRay<float>(rays[k].o, rays[k].d);
-        }
-        const Slots S(B);
+        per_ray_setup(rays, mask, P, pre, wr);
         HitRecord<float> best[K];
-        auto accept = [&](int k, float t, int32_t id, float b0, float b1, float b2, uint32_t slot) {
+        auto accept = [&](int k, float t, int32_t id, float b0, float b1, float b2, uint32_t slot, uint32_t bi) {
             HitRecord<float> &h = best[k];
             if (t < h.t || (t == h.t && id < h.prim)) {
-                h.t = t; h.prim = id; h.b0 = b0; h.b1 = b1; h.b2 = b2; h.slot = slot; h.blas = 0;
+                h.t = t; h.prim = id; h.b0 = b0; h.b1 = b1; h.b2 = b2; h.slot = slot; h.blas = bi;
                 P.limit[k] = next_float_up(t);
             }
         };
-        auto leaf = [&](uint32_t first, unsigned count, uint32_t ray_bits) -> uint32_t {
-            if (P.shared_axes) leaf_packet_avx2<K, false>(B, first, count, ray_bits, P, vis_mask, accept);
-            for (; ray_bits; ray_bits &= ray_bits - 1) {
-                const int k = __builtin_ctz(ray_bits);
-                if (!P.shared_axes && check_vis) {
-                    // closest_impl's general leaf loop (triangles and spheres, visibility per slot).
-                    for (size_t s = first; s < size_t(first) + count; ++s) {
-                        TriHit<float> h;
-                        if ((S.vis[s] & mask) && test_slot<TriangleTest::watertight>(S, s, pre[k], wr[k], P.limit[k], h))
-                            accept(k, h.t, S.id[s], h.b0, h.b1, h.b2, uint32_t(s));
-                    }
-                    continue;
-                }
-                if (!P.shared_axes) {
-                    const PackRay pr(wr[k], pre[k].tmin);
-                    auto hit = [&](float t, int32_t id, float b0, float b1, float b2, uint32_t slot) {
-                        accept(k, t, id, b0, b1, b2, slot);
-                        return false;
-                    };
-                    for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
-                        test_pack(B, p, pr, P.limit[k], hit);
-                }
-                if (S_)
-                    spheres_in_leaf(B, first, count, pre[k], P.limit[k], mask, [&](float t, int32_t id) {
-                        accept(k, t, id, 0, 0, 0, UINT32_MAX);
-                        return false;
-                    });
-            }
-            return 0u;
-        };
-        if (check_vis) bvh8_traverse_packet<K, true>(B.bvh, P, mask, leaf);
-        else bvh8_traverse_packet<K, false>(B.bvh, P, mask, leaf);
+        packet_scene<K, false>(P, pre, wr, mask, accept);
         for (int k = 0; k < K; ++k) {
-            auto acc = [&](float t, int32_t id, float b0, float b1, float b2) { accept(k, t, id, b0, b1, b2, UINT32_MAX); };
+            auto acc = [&](float t, int32_t id, float b0, float b1, float b2) { accept(k, t, id, b0, b1, b2, UINT32_MAX, 0); };
             planes_closest(rays[k], mask, P.limit[k], acc);
             out[k] = best[k];
         }
@@ -198,7 +280,6 @@ bool Tracer<Real>::occluded_packet(const Ray<Real> *rays, unsigned mask, bool *o
         constexpr int K = kPacket;
         Packet<K> P;
         if (!packet_setup(rays, mask, P)) return false;
-        const Blas &B = *blases_[0];
         // Planes first, as any_impl does; rays they occlude leave the packet.
         for (int k = 0; k < K; ++k) {
             out[k] = false;
@@ -210,47 +291,11 @@ bool Tracer<Real>::occluded_packet(const Ray<Real> *rays, unsigned mask, bool *o
             if (out[k]) P.active &= ~(1u << k);
         }
         if (!P.active) return true;
-        const bool check_vis = !(B.bvh.uniform_vis & mask);
-        const unsigned vis_mask = check_vis ? mask : 0u;
         RayPre<float> pre[K];
         WatertightRay<float> wr[K];
-        for (int k = 0; k < K && (S_ || !P.shared_axes || check_vis); ++k) {
-            pre[k] = RayPre<float>(rays[k]);
-            wr[k] = WatertightRay<float>(rays[k].o, rays[k].d);
-        }
-        const Slots S(B);
-        auto leaf = [&](uint32_t first, unsigned count, uint32_t ray_bits) -> uint32_t {
-            uint32_t hit_bits = 0;
-            if (P.shared_axes) {
-                auto none = [](int, float, int32_t, float, float, float, uint32_t) {};
-                hit_bits = leaf_packet_avx2<K, true>(B, first, count, ray_bits, P, vis_mask, none);
-                ray_bits &= ~hit_bits;
-            }
-            auto stop = [](float, int32_t, float, float, float, uint32_t) { return true; };
-            for (; ray_bits; ray_bits &= ray_bits - 1) {
-                const int k = __builtin_ctz(ray_bits);
-                bool hit = false;
-                if (!P.shared_axes && check_vis) {
-                    for (size_t s = first; s < size_t(first) + count && !hit; ++s) {
-                        TriHit<float> h;
-                        hit = (S.vis[s] & mask) && test_slot<TriangleTest::watertight>(S, s, pre[k], wr[k], P.limit[k], h);
-                    }
-                    if (hit) hit_bits |= 1u << k;
-                    continue;
-                }
-                if (!P.shared_axes) {
-                    const PackRay pr(wr[k], pre[k].tmin);
-                    for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe && !hit; ++p)
-                        hit = test_pack(B, p, pr, P.limit[k], stop);
-                }
-                if (!hit && S_) hit = spheres_in_leaf(B, first, count, pre[k], P.limit[k], mask, [](float, int32_t) { return true; });
-                if (hit) hit_bits |= 1u << k;
-            }
-            for (uint32_t h = hit_bits; h; h &= h - 1) out[__builtin_ctz(h)] = true;
-            return hit_bits;
-        };
-        if (check_vis) bvh8_traverse_packet<K, true>(B.bvh, P, mask, leaf);
-        else bvh8_traverse_packet<K, false>(B.bvh, P, mask, leaf);
+        per_ray_setup(rays, mask, P, pre, wr);
+        int none = 0;
+        for (uint32_t h = packet_scene<K, true>(P, pre, wr, mask, none); h; h &= h - 1) out[__builtin_ctz(h)] = true;
         return true;
     }
 #endif
