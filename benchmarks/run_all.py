@@ -21,7 +21,7 @@ SUITE = {
     "vs_embree": {"quick": ["--repeats", "5"], "full": ["--repeats", "5"]},
     "scaling": {"quick": ["--repeats", "2"], "full": ["--repeats", "5"]},
     "accuracy_time": {"quick": ["--ref-spp", "256", "--repeats", "5"], "full": ["--repeats", "5"]},
-    "vs_renderers": {"quick": ["--ref-spp", "256"], "full": []},
+    "vs_renderers": {"quick": [], "full": ["--ref-spp", "1024"]},
 }
 
 
