@@ -24,6 +24,9 @@
 // single-level tracer. BLASes are shared (shared_ptr) with a previous two-level tracer when the
 // run's Real-precision geometry is bit-identical (hash, then memcmp). The single-level tracer is
 // one Blas with global ids (base 0) and no top level.
+//
+// Member definitions elsewhere (included at the end): tracer_build.h (slot data, two-level
+// build), tracer_pack4.h (the SSE 4-triangle test), tracer_packet.h (coherent ray packets).
 #pragma once
 
 #include <cstring>
@@ -275,73 +278,8 @@ private:
             : ox(_mm_set1_ps(w.ox)), oy(_mm_set1_ps(w.oy)), oz(_mm_set1_ps(w.oz)), Sx(_mm_set1_ps(w.Sx)),
               Sy(_mm_set1_ps(w.Sy)), Sz(_mm_set1_ps(w.Sz)), tmin(_mm_set1_ps(tmin_)), kx(w.kx), ky(w.ky), kz(w.kz) {}
     };
-    static inline __m128 edge4(__m128 a, __m128 b, __m128 c, __m128 d) {
-        const __m128d lo = _mm_sub_pd(_mm_mul_pd(_mm_cvtps_pd(a), _mm_cvtps_pd(b)), _mm_mul_pd(_mm_cvtps_pd(c), _mm_cvtps_pd(d)));
-        const __m128d hi = _mm_sub_pd(_mm_mul_pd(_mm_cvtps_pd(_mm_movehl_ps(a, a)), _mm_cvtps_pd(_mm_movehl_ps(b, b))),
-                                      _mm_mul_pd(_mm_cvtps_pd(_mm_movehl_ps(c, c)), _mm_cvtps_pd(_mm_movehl_ps(d, d))));
-        return _mm_movelh_ps(_mm_cvtpd_ps(lo), _mm_cvtpd_ps(hi));
-    }
     template <typename Hit>
-    bool test_pack(const Blas &B, size_t p, const PackRay &pr, float limit, Hit &&hit) const {
-        const TriPack4 &pk = B.packs[p];
-        const __m128 az = _mm_sub_ps(_mm_load_ps(pk.v[pr.kz]), pr.oz);
-        const __m128 bz = _mm_sub_ps(_mm_load_ps(pk.v[3 + pr.kz]), pr.oz);
-        const __m128 cz = _mm_sub_ps(_mm_load_ps(pk.v[6 + pr.kz]), pr.oz);
-        const __m128 ax = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[pr.kx]), pr.ox), _mm_mul_ps(pr.Sx, az));
-        const __m128 ay = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[pr.ky]), pr.oy), _mm_mul_ps(pr.Sy, az));
-        const __m128 bx = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[3 + pr.kx]), pr.ox), _mm_mul_ps(pr.Sx, bz));
-        const __m128 by = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[3 + pr.ky]), pr.oy), _mm_mul_ps(pr.Sy, bz));
-        const __m128 cx = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[6 + pr.kx]), pr.ox), _mm_mul_ps(pr.Sx, cz));
-        const __m128 cy = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[6 + pr.ky]), pr.oy), _mm_mul_ps(pr.Sy, cz));
-        const __m128 e0 = edge4(bx, cy, by, cx), e1 = edge4(cx, ay, cy, ax), e2 = edge4(ax, by, ay, bx);
-        const __m128 zero = _mm_setzero_ps();
-        const __m128 neg = _mm_or_ps(_mm_or_ps(_mm_cmplt_ps(e0, zero), _mm_cmplt_ps(e1, zero)), _mm_cmplt_ps(e2, zero));
-        const __m128 pos = _mm_or_ps(_mm_or_ps(_mm_cmpgt_ps(e0, zero), _mm_cmpgt_ps(e1, zero)), _mm_cmpgt_ps(e2, zero));
-        const __m128 det = _mm_add_ps(_mm_add_ps(e0, e1), e2);
-        unsigned ok = unsigned(_mm_movemask_ps(_mm_andnot_ps(_mm_and_ps(neg, pos), _mm_cmpneq_ps(det, zero))));
-        if (!ok) return false;
-        const __m128 z0 = _mm_mul_ps(az, pr.Sz), z1 = _mm_mul_ps(bz, pr.Sz), z2 = _mm_mul_ps(cz, pr.Sz);
-        const __m128 ts = _mm_add_ps(_mm_add_ps(_mm_mul_ps(e0, z0), _mm_mul_ps(e1, z1)), _mm_mul_ps(e2, z2));
-        const __m128 inv = _mm_div_ps(_mm_set1_ps(1.0f), det);
-        const __m128 t = _mm_mul_ps(ts, inv);
-        ok &= unsigned(_mm_movemask_ps(_mm_and_ps(_mm_cmpgt_ps(t, pr.tmin), _mm_cmplt_ps(t, _mm_set1_ps(limit)))));
-        if (!ok) return false;
-        const __m128 absmask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
-        const __m128 max_zt = _mm_max_ps(_mm_and_ps(z0, absmask), _mm_max_ps(_mm_and_ps(z1, absmask), _mm_and_ps(z2, absmask)));
-        const __m128 delta_z = _mm_mul_ps(_mm_set1_ps(gamma<float>(3)), max_zt);
-        const unsigned fast = unsigned(_mm_movemask_ps(_mm_cmpgt_ps(_mm_min_ps(_mm_min_ps(z0, z1), z2), delta_z)));
-        if ((ok & fast) != ok) {
-            // Lanes next to the origin: the scalar test's delta_t bound, the same float operations
-            // in the same order (max of |.| over three values: any order gives the same value).
-            const __m128 max_xt = _mm_max_ps(_mm_and_ps(ax, absmask), _mm_max_ps(_mm_and_ps(bx, absmask), _mm_and_ps(cx, absmask)));
-            const __m128 max_yt = _mm_max_ps(_mm_and_ps(ay, absmask), _mm_max_ps(_mm_and_ps(by, absmask), _mm_and_ps(cy, absmask)));
-            const __m128 delta_x = _mm_mul_ps(_mm_set1_ps(gamma<float>(5)), _mm_add_ps(max_xt, max_zt));
-            const __m128 delta_y = _mm_mul_ps(_mm_set1_ps(gamma<float>(5)), _mm_add_ps(max_yt, max_zt));
-            const __m128 delta_e = _mm_mul_ps(
-                _mm_set1_ps(2.0f),
-                _mm_add_ps(_mm_add_ps(_mm_mul_ps(_mm_mul_ps(_mm_set1_ps(gamma<float>(2)), max_xt), max_yt), _mm_mul_ps(delta_y, max_xt)),
-                           _mm_mul_ps(delta_x, max_yt)));
-            const __m128 max_e = _mm_max_ps(_mm_and_ps(e0, absmask), _mm_max_ps(_mm_and_ps(e1, absmask), _mm_and_ps(e2, absmask)));
-            const __m128 delta_t = _mm_mul_ps(
-                _mm_mul_ps(_mm_set1_ps(3.0f),
-                           _mm_add_ps(_mm_add_ps(_mm_mul_ps(_mm_mul_ps(_mm_set1_ps(gamma<float>(3)), max_e), max_zt), _mm_mul_ps(delta_e, max_zt)),
-                                      _mm_mul_ps(delta_z, max_e))),
-                _mm_and_ps(inv, absmask));
-            ok &= fast | unsigned(_mm_movemask_ps(_mm_cmpnle_ps(t, delta_t)));
-            if (!ok) return false;
-        }
-        alignas(16) float tt[4], b0[4], b1[4], b2[4];
-        _mm_store_ps(tt, t);
-        _mm_store_ps(b0, _mm_mul_ps(e0, inv));
-        _mm_store_ps(b1, _mm_mul_ps(e1, inv));
-        _mm_store_ps(b2, _mm_mul_ps(e2, inv));
-        while (ok) {
-            const int l = __builtin_ctz(ok);
-            ok &= ok - 1;
-            if (hit(tt[l], pk.id[l], b0[l], b1[l], b2[l], uint32_t(4 * p + size_t(l)))) return true;
-        }
-        return false;
-    }
+    bool test_pack(const Blas &B, size_t p, const PackRay &pr, float limit, Hit &&hit) const;
 #endif
 
 #if RC_BVH_AVX2
@@ -517,185 +455,15 @@ private:
     std::vector<uint8_t> vis_;
     std::vector<Real> sc_, sr_, pq_, pn_, pD_;
     // Appends triangle i's box and slot geometry (9 Reals) unless it is degenerate in Real.
-    bool add_triangle(size_t i, std::vector<BBoxD> &boxes, std::vector<Real> &geom) const {
-        const Vec3<Real> p0 = vertex(i, 0), p1 = vertex(i, 1), p2 = vertex(i, 2);
-        const Vec3<Real> c = cross(p1 - p0, p2 - p0);
-        if (c.x == 0 && c.y == 0 && c.z == 0) return false;  // degenerate in Real: never hit
-        BBoxD b;
-        for (const Vec3<Real> &p : {p0, p1, p2}) {
-            const double q[3] = {double(p.x), double(p.y), double(p.z)};
-            b.grow(q);
-            geom.push_back(p.x); geom.push_back(p.y); geom.push_back(p.z);
-        }
-        boxes.push_back(b);
-        return true;
-    }
-    void add_sphere(size_t i, std::vector<BBoxD> &boxes, std::vector<Real> &geom) const {
-        BBoxD b;
-        for (int k = 0; k < 3; ++k) {
-            b.lo[k] = double(sc_[3 * i + k]) - double(sr_[i]);
-            b.hi[k] = double(sc_[3 * i + k]) + double(sr_[i]);
-        }
-        boxes.push_back(b);
-        for (int k = 0; k < 3; ++k) geom.push_back(sc_[3 * i + k]);
-        geom.push_back(sr_[i]);
-        for (int k = 0; k < 5; ++k) geom.push_back(Real(0));
-    }
-
+    bool add_triangle(size_t i, std::vector<BBoxD> &boxes, std::vector<Real> &geom) const;
+    void add_sphere(size_t i, std::vector<BBoxD> &boxes, std::vector<Real> &geom) const;
     // Builds B's BVH over boxes (bvis, local ids, 9 geometry Reals per box) and its slot data.
     void build_blas(Blas &B, const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &bvis,
-                    const std::vector<int32_t> &ids, const std::vector<Real> &geom, size_t tri_end) const {
-        B.tri_end = tri_end;
-        B.bvh = build_bvh(boxes, bvis, resolve_threads(opt_.threads), std::is_same_v<Real, float> && cpu_has_avx2(),
-                          std::is_same_v<Real, float> && RC_BVH_SSE ? kLeafCostPacked : kLeafCostScalar);
-        Bvh &bvh = B.bvh;
-        // Slot renumbering (float32 with SSE only): every leaf starts at a multiple of 4 (its last group padded with empty
-        // slots), so slots [4p, 4p + 4) are triangle packet p (TriPack4) and a leaf's packets are
-        // first / 4 .. (first + count + 3) / 4 with no lookup. Only the leaf refs of the wide nodes
-        // change; bvh.order (build order) is kept as built.
-        std::vector<uint32_t> old_slot;  // per new slot: build slot, or UINT32_MAX (padding)
-        old_slot.reserve(bvh.order.size() + bvh.order.size() / 2 + 4);
-        auto renumber = [&](auto &wide_nodes, int W) {
-            for (auto &n : wide_nodes)
-                for (int c = 0; c < W; ++c) {
-                    if (!n.count[c]) continue;
-                    const uint32_t old = n.ref[c];
-                    n.ref[c] = uint32_t(old_slot.size());
-                    for (uint32_t j = 0; j < n.count[c]; ++j) old_slot.push_back(old + j);
-                    while (old_slot.size() % 4) old_slot.push_back(UINT32_MAX);
-                }
-        };
-        constexpr bool packed = std::is_same_v<Real, float> && RC_BVH_SSE;
-        if (packed) {
-            renumber(bvh.wide, 4);
-            renumber(bvh.wide8, 8);
-        } else {  // float64 / no SSE: no packets, the build's slot order unchanged
-            for (uint32_t k = 0; k < uint32_t(bvh.order.size()); ++k) old_slot.push_back(k);
-        }
-        const size_t nslot = old_slot.size();
-        B.slot_geom.assign(9 * nslot, Real(0));
-        B.slot_id.assign(nslot, -1);
-        B.slot_vis.assign(nslot, 0);
-        for (size_t s2 = 0; s2 < nslot; ++s2) {
-            if (old_slot[s2] == UINT32_MAX) continue;
-            const uint32_t k = bvh.order[old_slot[s2]];
-            B.slot_id[s2] = ids[k];
-            B.slot_vis[s2] = bvis[k];
-            std::copy(&geom[9 * size_t(k)], &geom[9 * size_t(k)] + 9, &B.slot_geom[9 * s2]);
-        }
-#if RC_BVH_SSE
-        if constexpr (std::is_same_v<Real, float>) {
-            B.packs.resize(nslot / 4);
-            for (size_t s2 = 0; s2 < nslot; ++s2) {
-                TriPack4 &pk = B.packs[s2 / 4];
-                const int l = int(s2 % 4);
-                const bool tri = B.slot_id[s2] >= 0 && size_t(B.slot_id[s2]) < tri_end;
-                pk.id[l] = tri ? B.slot_id[s2] : -1;
-                // Spheres and padding: NaN vertices, whose t is NaN and never inside (tmin, limit).
-                for (int i = 0; i < 9; ++i) pk.v[i][l] = tri ? B.slot_geom[9 * s2 + size_t(i)] : std::numeric_limits<float>::quiet_NaN();
-            }
-        }
-#endif
-    }
-
-    static uint64_t hash_key(const std::vector<Real> &key, bool spheres) {
-        uint64_t h = 0x9E3779B97F4A7C15ull ^ (spheres ? 0xA5A5u : 0x5A5Au) ^ uint64_t(key.size());
-        const unsigned char *p = reinterpret_cast<const unsigned char *>(key.data());
-        const size_t nb = key.size() * sizeof(Real);
-        size_t i = 0;
-        for (; i + 8 <= nb; i += 8) {
-            uint64_t w;
-            std::memcpy(&w, p + i, 8);
-            h = (h ^ w) * 0xff51afd7ed558ccdull;
-            h ^= h >> 29;
-        }
-        for (; i < nb; ++i) h = (h ^ p[i]) * 0x100000001b3ull;
-        return h;
-    }
-
+                    const std::vector<int32_t> &ids, const std::vector<Real> &geom, size_t tri_end) const;
+    static uint64_t hash_key(const std::vector<Real> &key, bool spheres);
     // Two-level build: a BLAS per maximal run of consecutive triangles (then spheres) of one object,
     // shared with `prev` when its key is bit-identical, and the top-level BVH over their root boxes.
-    void build_two_level(const SceneView &s, const Tracer *prev) {
-        std::unordered_multimap<uint64_t, size_t> old;
-        if (prev && prev->two_level_)
-            for (size_t i = 0; i < prev->blases_.size(); ++i) old.emplace(prev->blases_[i]->hash, i);
-        auto add_run = [&](bool spheres, size_t b0, size_t b1) {
-            std::vector<Real> key;
-            if (!spheres) {
-                key.reserve(9 * (b1 - b0));
-                for (size_t i = b0; i < b1; ++i)
-                    for (int c = 0; c < 3; ++c) {
-                        const Vec3<Real> p = vertex(i, c);
-                        key.push_back(p.x); key.push_back(p.y); key.push_back(p.z);
-                    }
-            } else {
-                key.reserve(4 * (b1 - b0));
-                for (size_t i = b0; i < b1; ++i) {
-                    for (int k = 0; k < 3; ++k) key.push_back(sc_[3 * i + k]);
-                    key.push_back(sr_[i]);
-                }
-            }
-            const uint64_t h = hash_key(key, spheres);
-            std::shared_ptr<const Blas> found;
-            for (auto [it, e] = old.equal_range(h); it != e && !found; ++it) {
-                const auto &cand = prev->blases_[it->second];
-                if (cand->spheres == spheres && cand->key.size() == key.size() &&
-                    std::memcmp(cand->key.data(), key.data(), key.size() * sizeof(Real)) == 0)
-                    found = cand;
-            }
-            const size_t base = spheres ? T_ + b0 : b0;
-            if (found) {
-                ++reused_;
-            } else {
-                std::vector<BBoxD> boxes;
-                std::vector<int32_t> ids;
-                std::vector<Real> geom;
-                for (size_t i = b0; i < b1; ++i) {
-                    if (spheres) add_sphere(i, boxes, geom);
-                    else if (!add_triangle(i, boxes, geom)) continue;
-                    ids.push_back(int32_t(i - b0));
-                }
-                const std::vector<uint8_t> bvis(boxes.size(), uint8_t(0xFF));
-                auto B = std::make_shared<Blas>();
-                build_blas(*B, boxes, bvis, ids, geom, spheres ? 0 : SIZE_MAX);
-                B->spheres = spheres;
-                B->key = std::move(key);
-                B->hash = h;
-                found = std::move(B);
-                ++built_;
-            }
-            blases_.push_back(std::move(found));
-            blas_base_.push_back(int32_t(base));
-            blas_vis_.push_back(vis_[base]);
-        };
-        for (size_t i = 0; i < s.T;) {
-            size_t j = i + 1;
-            while (j < s.T && s.tri_object[j] == s.tri_object[i]) ++j;
-            add_run(false, i, j);
-            i = j;
-        }
-        for (size_t i = 0; i < s.S;) {
-            size_t j = i + 1;
-            while (j < s.S && s.sphere_object[j] == s.sphere_object[i]) ++j;
-            add_run(true, i, j);
-            i = j;
-        }
-        std::vector<BBoxD> boxes;
-        std::vector<uint8_t> bvis;
-        for (size_t b = 0; b < blases_.size(); ++b) {
-            const Bvh &bv = blases_[b]->bvh;
-            if (bv.nodes.empty()) continue;
-            BBoxD box;
-            for (int k = 0; k < 3; ++k) {
-                box.lo[k] = double(bv.nodes[0].box.lo[k]);
-                box.hi[k] = double(bv.nodes[0].box.hi[k]);
-            }
-            boxes.push_back(box);
-            bvis.push_back(blas_vis_[b]);
-            tlas_ids_.push_back(uint32_t(b));
-        }
-        tlas_ = build_bvh(boxes, bvis, 1, std::is_same_v<Real, float> && cpu_has_avx2(), kLeafCostScalar);
-    }
+    void build_two_level(const SceneView &s, const Tracer *prev);
 
     bool two_level_ = false;
     std::vector<std::shared_ptr<const Blas>> blases_;
@@ -708,4 +476,6 @@ private:
 
 }  // namespace rc
 
+#include "tracer_build.h"
+#include "tracer_pack4.h"
 #include "tracer_packet.h"
