@@ -1,0 +1,160 @@
+// bindings_arrays.h - NumPy array checks and conversions for bindings.cpp (included only there,
+// after `namespace nb = nanobind` and `using namespace rc`; internal linkage).
+//
+// check_array: dtype, ndim, each dimension (-1 = any) and C-contiguity, else ValueError naming the
+// array; scene_array: the same for one entry of the scene dict; require_*: finite values,
+// coordinate limits of the tracer precision, index ranges, row counts; to_numpy / alloc: owned
+// output buffers handed to NumPy without a copy; check_rays / ray_at: the (N,3) (N,3) (N,) (N,)
+// ray arrays and one Ray from them; check_mask: a visibility bit mask in [0, 255].
+#pragma once
+
+namespace {
+
+using AnyArray = nb::ndarray<nb::ro, nb::device::cpu>;
+
+[[noreturn]] void fail(const std::string &msg) { throw nb::value_error(msg.c_str()); }
+
+template <typename T>
+const char *dtype_name() {
+    if constexpr (std::is_same_v<T, float>) return "float32";
+    else if constexpr (std::is_same_v<T, double>) return "float64";
+    else if constexpr (std::is_same_v<T, int32_t>) return "int32";
+    else if constexpr (std::is_same_v<T, uint8_t>) return "uint8";
+    else if constexpr (std::is_same_v<T, bool>) return "bool";
+    else return "?";
+}
+
+std::string shape_str(const AnyArray &a) {
+    std::string s = "(";
+    for (size_t i = 0; i < a.ndim(); ++i) s += std::to_string(a.shape(i)) + (a.ndim() == 1 || i + 1 < a.ndim() ? "," : "");
+    return s + ")";
+}
+
+// Checks dtype T, ndim == dims.size(), each dims[i] (-1 = any) and C-contiguity; returns the data.
+template <typename T>
+const T *check_array(const AnyArray &a, const std::string &name, std::initializer_list<int64_t> dims) {
+    if (a.dtype() != nb::dtype<T>())
+        fail(name + ": expected dtype " + dtype_name<T>() + ", got another dtype (shape " + shape_str(a) + ")");
+    if (a.ndim() != dims.size())
+        fail(name + ": expected " + std::to_string(dims.size()) + " dimensions, got shape " + shape_str(a));
+    size_t i = 0;
+    for (int64_t d : dims) {
+        if (d >= 0 && int64_t(a.shape(i)) != d)
+            fail(name + ": dimension " + std::to_string(i) + " must be " + std::to_string(d) + ", got shape " +
+                 shape_str(a));
+        ++i;
+    }
+    int64_t expected = 1;
+    for (size_t k = a.ndim(); k-- > 0;) {
+        if (a.shape(k) > 1 && a.stride(k) != expected) fail(name + ": array must be C-contiguous");
+        expected *= int64_t(a.shape(k));
+    }
+    return static_cast<const T *>(a.data());
+}
+
+AnyArray get(const nb::dict &arrays, const char *key) {
+    if (!arrays.contains(key)) fail(std::string("scene array '") + key + "' is missing");
+    try {
+        return nb::cast<AnyArray>(arrays[key]);
+    } catch (const std::exception &) {
+        fail(std::string("scene array '") + key + "' is not a CPU array");
+    }
+}
+
+template <typename T>
+const T *scene_array(const nb::dict &arrays, const char *key, std::initializer_list<int64_t> dims, size_t &n0) {
+    AnyArray a = get(arrays, key);
+    const T *p = check_array<T>(a, std::string("scene array '") + key + "'", dims);
+    n0 = a.ndim() ? a.shape(0) : 1;
+    return p;
+}
+
+template <typename T>
+void require_finite(const T *p, size_t n, const char *key) {
+    for (size_t i = 0; i < n; ++i)
+        if (!std::isfinite(double(p[i])))
+            fail(std::string("scene array '") + key + "' contains NaN or Inf (element " + std::to_string(i) + ")");
+}
+
+// Scene coordinates must stay far from overflow in the tracer precision: the intersection tests
+// multiply two coordinates and sum squares, so |x| <= sqrt(max) * 2^-14 (float32 ~1.1e15, float64
+// ~8e149). Larger values (or values that become Inf when rounded to float32) are rejected here;
+// before this check such scenes crashed the BVH build.
+template <typename Real>
+double coord_limit() { return std::sqrt(double(std::numeric_limits<Real>::max())) * 0x1p-14; }
+
+void require_limit(const double *p, size_t n, const char *key, double limit, const char *prec) {
+    for (size_t i = 0; i < n; ++i)
+        if (!(std::abs(p[i]) <= limit))
+            fail(std::string("scene array '") + key + "': element " + std::to_string(i) + " = " + std::to_string(p[i]) +
+                 " exceeds " + std::to_string(limit) + " (the largest magnitude usable in " + prec + ")");
+}
+
+// Scene coordinates: finite, then within the tracer precision's limit (coord_limit).
+void require_coords(const double *p, size_t n, const char *key, double limit, const char *prec) {
+    require_finite(p, n, key);
+    require_limit(p, n, key, limit, prec);
+}
+
+void require_range(const int32_t *p, size_t n, int64_t lo, int64_t hi, const char *key) {
+    for (size_t i = 0; i < n; ++i)
+        if (p[i] < lo || p[i] >= hi)
+            fail(std::string("scene array '") + key + "': value " + std::to_string(p[i]) + " at " + std::to_string(i) +
+                 " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + ")");
+}
+
+void require_count(size_t got, size_t want, const char *key, const char *what) {
+    if (got != want)
+        fail(std::string("scene array '") + key + "' has " + std::to_string(got) + " rows, expected " +
+             std::to_string(want) + " (one per " + what + ")");
+}
+
+// Owned output buffer turned into a NumPy array without a copy.
+template <typename T>
+nb::ndarray<nb::numpy, T> to_numpy(T *data, std::initializer_list<size_t> shape) {
+    nb::capsule owner(data, [](void *p) noexcept { delete[] static_cast<T *>(p); });
+    return nb::ndarray<nb::numpy, T>(data, shape, owner);
+}
+
+template <typename T>
+T *alloc(size_t n, T fill) {
+    T *p = new T[n ? n : 1];
+    std::fill(p, p + (n ? n : 1), fill);
+    return p;
+}
+
+template <typename Real>
+struct RayArrays {
+    const Real *o, *d, *tmin, *tmax;
+    size_t n;
+};
+
+template <typename Real>
+RayArrays<Real> check_rays(const AnyArray &o, const AnyArray &d, const AnyArray &tmin, const AnyArray &tmax) {
+    RayArrays<Real> r;
+    r.o = check_array<Real>(o, "origins", {-1, 3});
+    r.n = o.shape(0);
+    r.d = check_array<Real>(d, "directions", {int64_t(r.n), 3});
+    r.tmin = check_array<Real>(tmin, "tmin", {int64_t(r.n)});
+    r.tmax = check_array<Real>(tmax, "tmax", {int64_t(r.n)});
+    for (size_t i = 0; i < r.n; ++i)
+        if (r.tmin[i] < 0) fail("tmin must be >= 0 (ray " + std::to_string(i) + " has " + std::to_string(r.tmin[i]) + ")");
+    return r;
+}
+
+template <typename Real>
+Ray<Real> ray_at(const RayArrays<Real> &r, size_t i) {
+    Ray<Real> ray;
+    ray.o = load3<Real>(r.o + 3 * i);
+    ray.d = load3<Real>(r.d + 3 * i);
+    ray.tmin = r.tmin[i];
+    ray.tmax = r.tmax[i];
+    return ray;
+}
+
+unsigned check_mask(int mask) {
+    if (mask < 0 || mask > 255) fail("mask must be a visibility bit mask in [0, 255], got " + std::to_string(mask));
+    return unsigned(mask);
+}
+
+}  // namespace
