@@ -24,6 +24,7 @@ import numpy as np
 
 from .backends import tracer_class
 from .plan import EffectPlan, plan_effects
+from .rendering_space import rendering_offset, translate_camera, translate_scene
 from .sampling import filter_radius, filter_weight_1d, pixel_samples
 from .scene import Scene
 from .settings import RenderSettings
@@ -44,6 +45,8 @@ class RenderStats:
     times: dict = field(default_factory=dict)     # seconds per stage
     backend: str = ""
     samples: int = 1
+    # World point that was the rendering-space origin (rendering_space.py; zeros: world space).
+    render_offset: tuple = (0.0, 0.0, 0.0)
 
     @property
     def total_rays(self) -> int:
@@ -124,6 +127,11 @@ def render(scene: Scene, camera, settings: RenderSettings | None = None, on_tile
     stats = RenderStats(backend=settings.backend)
     tracer_cls = tracer_class(settings.backend)      # import (and any editable rebuild) is not timed
     t_start = time.perf_counter()
+    # Far from the origin, trace in a frame next to the camera (rendering_space.py): the same
+    # picture without float32 quantising the geometry at the scale of the objects.
+    offset = rendering_offset(scene, camera, settings.render_space)
+    scene, camera = translate_scene(scene, offset), translate_camera(camera, offset)
+    stats.render_offset = tuple(float(x) for x in offset)
     plan = plan_effects(scene, settings)
     stats.samples = plan.samples
     t0 = time.perf_counter()

@@ -20,6 +20,9 @@ OVERRIDES = ("AUTO", "ON", "OFF")
 FILTERS = ("box", "blackman_harris")
 BACKENDS = ("cpp", "reference")
 EFFECTS = ("shadows", "reflection", "refraction", "supersampling")
+# auto: scenes far from the world origin compared with their size are traced in a frame next to
+# the camera (rendering_space.py); world: always in world coordinates.
+RENDER_SPACES = ("auto", "world")
 
 
 @dataclass(frozen=True)
@@ -29,6 +32,7 @@ class RenderSettings:
     filter_width: float = 1.5           # pixels (Blender's default Blackman-Harris width)
     max_depth: int = 8                  # maximum number of specular bounces
     precision: str = "float32"
+    render_space: str = "auto"
     triangle_test: str = "watertight"
     sphere_test: str = "robust"
     offset: str = "error_bounds"
@@ -49,6 +53,7 @@ class RenderSettings:
             if value not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
         check("precision", PRECISIONS)
+        check("render_space", RENDER_SPACES)
         check("triangle_test", TRIANGLE_TESTS)
         check("sphere_test", SPHERE_TESTS)
         check("offset", OFFSETS)
