@@ -85,6 +85,10 @@ class WhittedSceneSettings(bpy.types.PropertyGroup):
     precision: EnumProperty(name="Precision", default="float32", items=[
         ("float32", "Float 32", "Single-precision rays and hits"),
         ("float64", "Float 64", "Double-precision rays and hits")])
+    render_space: EnumProperty(name="Rendering Space", default="auto", items=[
+        ("auto", "Auto", "Scenes far from the world origin are traced next to the camera, so that "
+                         "float32 keeps its precision there (the picture does not change)"),
+        ("world", "World", "Always trace in world coordinates")])
     triangle_test: EnumProperty(name="Triangle Test", default="watertight", items=[
         ("watertight", "Watertight", "Woop, Benthin and Wald 2013"),
         ("moller_trumbore", "Moller-Trumbore", "The classic barycentric test")])

@@ -80,6 +80,7 @@ class RENDER_PT_whitted_accuracy(_WhittedPanel, bpy.types.Panel):
         lay = self.layout
         lay.use_property_split = True
         lay.prop(p, "precision")
+        lay.prop(p, "render_space")
         lay.prop(p, "triangle_test")
         lay.prop(p, "sphere_test")
         lay.prop(p, "offset")

@@ -51,7 +51,7 @@ def render_settings_from_scene(scene, backend_override=None) -> RenderSettings:
     p = getattr(scene, "whitted", None)
     kw = {}
     if p is not None:
-        for name in ("samples", "pixel_filter", "max_depth", "precision", "triangle_test",
+        for name in ("samples", "pixel_filter", "max_depth", "precision", "render_space", "triangle_test",
                      "sphere_test", "offset", "shadows", "reflection", "refraction",
                      "supersampling", "threads", "tile_size", "backend"):
             kw[name] = getattr(p, name)

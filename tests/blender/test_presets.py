@@ -69,3 +69,15 @@ def test_preset_tooltips_and_panel_show_the_measured_cost(open_blend, bpy_module
         ui.RENDER_PT_whitted_sampling.draw(panel, type("C", (), {"scene": sc})())
         assert panel.layout.props[0] == "preset"
         assert panel.layout.labels == [f"Measured: {cost}"]
+
+
+def test_rendering_space_property_reaches_the_settings(open_blend, bpy_module):
+    """The Rendering Space enum (Auto by default) is passed through; presets leave it alone."""
+    from addon.export import render_settings_from_scene
+    sc = open_blend("whitted", 20)
+    p = sc.whitted
+    assert p.render_space == "auto" and render_settings_from_scene(sc).render_space == "auto"
+    p.render_space = "world"
+    assert render_settings_from_scene(sc).render_space == "world"
+    p.preset = "final"
+    assert render_settings_from_scene(sc).render_space == "world"
