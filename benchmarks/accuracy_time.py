@@ -1,8 +1,9 @@
 """What accuracy costs in time: sweep every accuracy setting on the bundled scenes.
 
+Scenes: the Whitted scene, the diffuse scene, and the Whitted scene 1e5 from the origin ("far").
 For each point (one setting changed from the defaults, or a combination): render time (median of
 repeated renders in this process), RMSE of the linear RGB against a converged reference (float64,
-high spp, same scene and resolution), RMSE against Mitsuba's llvm_ad_rgb Whitted integrator
+high spp, world space, same scene and resolution), RMSE against Mitsuba's llvm_ad_rgb Whitted integrator
 (validation/) for the 1-spp points where it is cheap, and robustness failure counts:
   self-hits: reflection and shadow rays spawned (with the point's offset strategy, in its precision)
     from camera hits on whitted_scene(offset=(1e5, 0, 0)) (far from the origin) that hit the very
@@ -28,6 +29,7 @@ from raycast_core.backends import make_tracer  # noqa: E402
 from raycast_core.settings import OFFSETS  # noqa: E402
 
 BASE = RenderSettings(threads=1)  # one thread: less exposed to other jobs on the machine
+FAR = (1e5, 1e5, 0.0)
 
 
 def sweep_points(tiny: bool):
@@ -35,6 +37,7 @@ def sweep_points(tiny: bool):
     pts = [(f"spp={s}", BASE.with_(samples=s)) for s in spp if s > 1]
     pts += [(f"max_depth={d}", BASE.with_(max_depth=d)) for d in ([0, 8] if tiny else [0, 1, 2, 4, 8])]
     pts += [("float64", BASE.with_(precision="float64"))]
+    pts += [("render_space=world", BASE.with_(render_space="world"))]
     pts += [("moller_trumbore", BASE.with_(triangle_test="moller_trumbore"))]
     pts += [(f"sphere={s}", BASE.with_(sphere_test=s)) for s in ("algebraic", "geometric")]
     pts += [(f"offset={o}", BASE.with_(offset=o)) for o in OFFSETS if o != "error_bounds"]
@@ -43,6 +46,7 @@ def sweep_points(tiny: bool):
         pts += [("moller+algebraic+fixed", BASE.with_(triangle_test="moller_trumbore", sphere_test="algebraic",
                                                      offset="fixed"))]
         pts += [("float64 spp=16", BASE.with_(precision="float64", samples=16))]
+        pts += [("render_space=world spp=16", BASE.with_(render_space="world", samples=16))]
         pts += [("spp=16 max_depth=4", BASE.with_(samples=16, max_depth=4))]
         pts += [("spp=4 max_depth=2", BASE.with_(samples=4, max_depth=2))]
     return [("defaults", BASE)] + pts
@@ -138,10 +142,14 @@ def main(argv=None) -> int:
     H = W * 3 // 4
     reps = 1 if args.tiny else args.repeats
     ref_spp = args.ref_spp or (16 if args.tiny else 1024)
-    scenes = {"whitted": demo_scenes.whitted_scene(W, H), "diffuse": demo_scenes.diffuse_scene(W, H)}
+    # far: the Whitted scene 1e5 from the origin (blend_files/far_origin.blend's set-up), where
+    # float32 precision and the rendering space (rendering_space.py) matter.
+    scenes = {"whitted": demo_scenes.whitted_scene(W, H), "diffuse": demo_scenes.diffuse_scene(W, H),
+              "far": demo_scenes.whitted_scene(W, H, offset=FAR)}
     print(f"machine: {machine()}; {W}x{H}, reference float64 {ref_spp} spp")
     # Reference: its own jitter seed, so that the spp=ref_spp point is not compared with itself.
-    refs = {k: render(s, c, BASE.with_(precision="float64", samples=ref_spp, seed=12345, threads=0)).combined
+    refs = {k: render(s, c, BASE.with_(precision="float64", samples=ref_spp, seed=12345, threads=0,
+                                       render_space="world")).combined
             for k, (s, c) in scenes.items()}
     rows, plot = [], []
     for name, st in sweep_points(args.tiny):
@@ -152,7 +160,7 @@ def main(argv=None) -> int:
             t, tmin = float(np.median(ts)), float(np.min(ts))
             e = rmse(res.combined, refs[key])
             em = (mitsuba_rmse(scene, cam, st, res.combined)
-                  if (st.samples == 1 and not args.tiny and not args.no_mitsuba) else float("nan"))
+                  if (st.samples == 1 and key != "far" and not args.tiny and not args.no_mitsuba) else float("nan"))
             line += [f"{t * 1e3:.1f}", f"{tmin * 1e3:.1f}", f"{e:.2e}", "-" if np.isnan(em) else f"{em:.2e}"]
             if key == "whitted":
                 plot.append((name, tmin, e, st))

@@ -31,6 +31,21 @@ def best_time(fn, repeats: int) -> float:
     return min(sample_times(fn, repeats))
 
 
+def best_interleaved(fns: dict, repeats: int) -> dict:
+    """Best wall-clock seconds of each fn in `fns` (name -> fn), the fns called in turn, `repeats`
+    rounds: a burst of load from other jobs then slows every contender of a round instead of
+    all repeats of one of them. A fn that returns a float reports its own time (e.g. the slowest
+    of several worker processes), used instead of the wall clock around it."""
+    best = {k: float("inf") for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            r = fn()
+            t = r if isinstance(r, float) else time.perf_counter() - t0
+            best[k] = min(best[k], t)
+    return best
+
+
 def save_figure(fig, name: str) -> str:
     """tight_layout + savefig into OUT_DIR; returns the path."""
     path = os.path.join(OUT_DIR, name)

@@ -23,7 +23,7 @@ import threading
 
 import numpy as np
 
-from common import best_time, machine, markdown_table, mesh_scene, ray_batches, write_out
+from common import best_interleaved, best_time, machine, markdown_table, mesh_scene, ray_batches, write_out
 
 
 def embree_available() -> bool:
@@ -93,6 +93,10 @@ class EmbreePool:
         self.n = n
         self.pool = mp.get_context("fork").Pool(n, _worker_init, (verts, faces))
 
+    def seconds(self, o, d, t1, occl, output=False):
+        """One timed run: seconds of the slowest worker (each traces its 1/N at the same moment)."""
+        return len(o) / self.rate(o, d, t1, occl, 1, output) / 1e6
+
     def rate(self, o, d, t1, occl, reps, output=False):
         import time
         parts = np.array_split(np.arange(len(o)), self.n)
@@ -144,41 +148,59 @@ def main(argv=None) -> int:
             n = len(o)
             for th in args.threads:
                 tracer.threads = th
-                rate = lambda fn: n / best_time(fn, reps) / 1e6  # noqa: E731
-                row = {}
-                # Ours with packets (the default) and ray by ray (tracer.packets = False): the same
-                # results bit for bit (tests/test_cpp_packets.py), two speeds.
-                for packets in (True, False):
-                    tracer.packets = packets
-                    key = "" if packets else " 1by1"
-                    if occl:
-                        ours_hit = tracer.occluded(o, d, t0, t1)
-                        row["share"] = tracer.last_packet_rays / n if packets else row["share"]
-                        row["full" + key] = rate(lambda: tracer.occluded(o, d, t0, t1))
-                        row["ids" + key] = row["full" + key]
-                    else:
-                        full = tracer.intersect(o, d, t0, t1)
-                        if packets:
-                            row["share"] = tracer.last_packet_rays / n
-                        ours_hit = full.prim_id >= 0
-                        t_ids, p_ids = tracer.intersect_ids(o, d, t0, t1)
-                        assert np.array_equal(p_ids, full.prim_id) and np.array_equal(t_ids, full.t)
-                        row["full" + key] = rate(lambda: tracer.intersect(o, d, t0, t1))
-                        row["ids" + key] = rate(lambda: tracer.intersect_ids(o, d, t0, t1))
-                tracer.packets = True
+                # Check the results first (ours with and without packets, Embree), then time every
+                # contender in turn (best_interleaved): ours with packets (the default) and ray by
+                # ray (tracer.packets = False; bit-identical results, tests/test_cpp_packets.py).
+                if occl:
+                    ours_hit = tracer.occluded(o, d, t0, t1)
+                    share = tracer.last_packet_rays / n
+                    tracer.packets = False
+                    assert np.array_equal(tracer.occluded(o, d, t0, t1), ours_hit)
+                    tracer.packets = True
+                else:
+                    full = tracer.intersect(o, d, t0, t1)
+                    share = tracer.last_packet_rays / n
+                    ours_hit = full.prim_id >= 0
+                    t_ids, p_ids = tracer.intersect_ids(o, d, t0, t1)
+                    assert np.array_equal(p_ids, full.prim_id) and np.array_equal(t_ids, full.t)
+                    tracer.packets = False
+                    assert np.array_equal(tracer.intersect_ids(o, d, t0, t1)[1], p_ids)
+                    tracer.packets = True
+
+                def ours(kind, packets):
+                    def fn():
+                        tracer.packets = packets
+                        if occl:
+                            tracer.occluded(o, d, t0, t1)
+                        elif kind == "ids":
+                            tracer.intersect_ids(o, d, t0, t1)
+                        else:
+                            tracer.intersect(o, d, t0, t1)
+                        tracer.packets = True
+                    return fn
+                fns = {"ids": ours("ids", True), "ids 1by1": ours("ids", False)}
+                if not occl:
+                    fns["full"] = ours("full", True)
                 if emb is not None:
                     # embreex returns primID (intersect) or 0 / -1 (occluded): -1 = no hit.
                     e_hit = emb.run(o, d, t1, occl, 1) != -1
                     diff = int(np.sum(e_hit != ours_hit))
                     if th == 1:
-                        e_ids = rate(lambda: emb.run(o, d, t1, occl, 1))
-                        e_full = e_ids if occl else rate(lambda: emb.run(o, d, t1, occl, 1, True))
+                        fns["e ids"] = lambda: emb.run(o, d, t1, occl, 1)  # noqa: E731
+                        if not occl:
+                            fns["e full"] = lambda: emb.run(o, d, t1, occl, 1, True)  # noqa: E731
                     else:  # embreex holds the GIL in run(): th processes
-                        e_ids = pools[th].rate(o, d, t1, occl, reps)
-                        e_full = e_ids if occl else pools[th].rate(o, d, t1, occl, reps, True)
+                        fns["e ids"] = lambda: pools[th].seconds(o, d, t1, occl)  # noqa: E731
+                        if not occl:
+                            fns["e full"] = lambda: pools[th].seconds(o, d, t1, occl, True)  # noqa: E731
                 else:
-                    e_ids = e_full = float("nan")
                     diff = -1
+                best = best_interleaved(fns, reps)
+                row = {k: n / v / 1e6 for k, v in best.items()}
+                row["share"] = share
+                row.setdefault("full", row["ids"])
+                e_ids = row.get("e ids", float("nan"))
+                e_full = row.get("e full", e_ids)
                 f2 = lambda x: f"{x:.2f}"  # noqa: E731
                 trace_rows.append((T, name, th, n, f"{row['share'] * 100:.0f}%",
                                    f2(row["ids"]), f2(row["ids 1by1"]), f2(e_ids), f2(row["ids"] / e_ids),
