@@ -14,8 +14,9 @@ double precision before anything is rounded). We do the same, with two refinemen
 * the offset is the camera position rounded to a grid whose cell is the power of two nearest the
   scene's extent, so small camera moves (viewport, animation) keep the same offset and the
   two-level tracer can still reuse bottom-level BVHs (their keys are the translated geometry);
-* "auto" only translates scenes that are far from the origin compared with their size (offset
-  at least ``FAR_CELLS`` cells); a scene near the origin is traced exactly as in world space.
+* "auto" only translates scenes that are far from the origin compared with their size (their
+  bounds' centre at least ``FAR_CELLS`` cells away); a scene near the origin is traced exactly as
+  in world space, wherever the camera is.
 
 All positions are translated in float64 (scene arrays are float64) before the tracer rounds them.
 Direction-like data (normals, light directions, area-light axes) are unchanged.
@@ -38,16 +39,38 @@ def rendering_offset(scene, camera, mode: str = "auto") -> np.ndarray:
         return np.zeros(3)
     if mode != "auto":
         raise ValueError(f"render_space must be one of {RENDER_SPACES}, got {mode!r}")
-    lo, hi = scene.bounds()
-    ext = float(np.max(hi - lo)) if np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) else 0.0
+    lo, hi = _bounds(scene)
+    if lo is None:                      # planes only: nothing bounded to judge by
+        return np.zeros(3)
+    ext = float(np.max(hi - lo))
     cell = 2.0 ** round(math.log2(ext)) if ext > 0 and math.isfinite(ext) else 1.0
+    centre = 0.5 * (lo + hi)
     pos = np.asarray(camera.position, np.float64)
-    if not np.all(np.isfinite(pos)):
+    # Only a scene that is itself far from the origin (its centre FAR_CELLS cells away or more) is
+    # moved: a small scene at the origin seen from afar stays in world space, where its own
+    # coordinates are smallest.
+    if not np.all(np.isfinite(pos)) or float(np.max(np.abs(centre))) < FAR_CELLS * cell:
         return np.zeros(3)
-    offset = np.round(pos / cell) * cell
-    if float(np.max(np.abs(offset))) < FAR_CELLS * cell:
-        return np.zeros(3)
-    return offset
+    return np.round(pos / cell) * cell
+
+
+def _bounds(scene):
+    """(lo, hi) over vertex positions and spheres (all vertices, used or not: O(V), no sort, so
+    cheap on every viewport pass); (None, None) when there is nothing bounded."""
+    parts_lo, parts_hi = [], []
+    if len(scene.positions):
+        parts_lo.append(scene.positions.min(0))
+        parts_hi.append(scene.positions.max(0))
+    if scene.num_spheres:
+        r = scene.sphere_radius[:, None]
+        parts_lo.append((scene.sphere_center - r).min(0))
+        parts_hi.append((scene.sphere_center + r).max(0))
+    if not parts_lo:
+        return None, None
+    lo, hi = np.min(parts_lo, 0), np.max(parts_hi, 0)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        return None, None
+    return lo, hi
 
 
 def translate_scene(scene, offset):

@@ -23,6 +23,12 @@ def test_scenes_near_the_origin_are_traced_in_world_space():
     for scene, cam in (whitted_scene(64, 48), diffuse_scene(64, 48), whitted_scene(64, 48, offset=(30, 0, 0))):
         assert not np.any(rendering_offset(scene, cam, "auto"))
         assert translate_scene(scene, np.zeros(3)) is scene
+    # A scene at the origin seen from far away stays where its own coordinates are smallest.
+    from dataclasses import replace
+    scene, cam = whitted_scene(32, 24)
+    m = np.array(cam.world_from_camera)
+    m[:3, 3] += (5e4, -3e4, 1e3)
+    assert not np.any(rendering_offset(scene, replace(cam, world_from_camera=m), "auto"))
     scene, cam = whitted_scene(48, 36)
     a = render(scene, cam, RenderSettings(render_space="auto"))
     b = render(scene, cam, RenderSettings(render_space="world"))
@@ -59,6 +65,27 @@ def test_translation_moves_positions_only():
     np.testing.assert_array_equal(s2.lights.direction, scene.lights.direction)
     np.testing.assert_array_equal(c2.position, cam.position - off)
     np.testing.assert_array_equal(c2.rotation, cam.rotation)
+    # Planes, area-light axes and the other camera kinds.
+    from raycast_core import Light, Material, OrthographicCamera, SceneBuilder
+    b = SceneBuilder()
+    b.add_material(Material())
+    b.add_object("o")
+    b.add_plane((1e5, 2e5, -1.0), (0, 0, 1))
+    b.add_sphere((1e5, 2e5, 0.5), 0.5)
+    b.add_light(Light("area_rect", position=(1e5, 2e5, 3.0), direction=(0, 0, -1), u=(0.5, 0, 0), v=(0, 0.5, 0),
+                      radiance=(1, 1, 1)))
+    s3 = b.build()
+    t3 = translate_scene(s3, off)
+    np.testing.assert_array_equal(t3.plane_point, s3.plane_point - off)
+    np.testing.assert_array_equal(t3.plane_normal, s3.plane_normal)
+    np.testing.assert_array_equal(t3.lights.u, s3.lights.u)
+    np.testing.assert_array_equal(t3.lights.v, s3.lights.v)
+    ortho = OrthographicCamera(world_from_camera=cam.world_from_camera, width=8, height=6, ortho_scale=2.0)
+    o2 = translate_camera(ortho, off)
+    r1 = ortho.generate_rays(np.array([0.5, 7.5]), np.array([0.5, 5.5]))
+    r2 = o2.generate_rays(np.array([0.5, 7.5]), np.array([0.5, 5.5]))
+    np.testing.assert_allclose(r2.origins, r1.origins - off, atol=1e-9)   # float64 translation
+    np.testing.assert_array_equal(r2.directions, r1.directions)
 
 
 @pytest.mark.parametrize("backend", ["cpp", "reference"])
