@@ -110,8 +110,8 @@ class CppTracer:
     @property
     def last_packet_rays(self) -> int:
         """How many rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` / ``shade``
-        call traced in packets (0 where the packet path does not apply: float64, two-level, Moller-Trumbore, no
-        AVX2, masked-out objects, or incoherent rays)."""
+        call traced in packets (0 where the packet path does not apply: float64, Moller-Trumbore,
+        no AVX2, or incoherent rays)."""
         return int(self._core.last_packet_rays)
 
     def bvh_info(self) -> dict:

@@ -235,3 +235,50 @@ def test_shade_camera_packets_match():
     assert a.counts == c.counts and a.counts["reflection"] > 0 and a.counts["refraction"] > 0
     if packets_possible(tr):
         assert n > 0.5 * len(o)
+
+
+def test_ties_across_leaves_and_rays_starting_on_surfaces():
+    """40 stacked copies of one quad grid: every copy lands in its own leaves, every hit is an
+    exact tie between copies, and the smallest-id rule must pick the first copy however the
+    packet orders the leaves. Then secondary rays that start exactly on the surface they leave
+    (no offset, tmin = 0: the self-intersection hard case) inside packets, and a wide camera
+    whose packets mix dominant axes (those run the ray-by-ray leaf test inside the packet)."""
+    b = SceneBuilder()
+    b.add_material(Material())
+    b.add_object("stack")
+    vs, fs, n = [], [], 0
+    for _copy in range(40):
+        for i in range(4):
+            for j in range(4):
+                x0, y0 = i * 0.25, j * 0.25
+                vs.append([(x0, y0, 0.3), (x0 + 0.25, y0, 0.3), (x0 + 0.25, y0 + 0.25, 0.3), (x0, y0 + 0.25, 0.3)])
+                fs += [(n, n + 1, n + 2), (n, n + 2, n + 3)]
+                n += 4
+    b.add_mesh(np.concatenate(vs), fs)
+    tr = tracer(b.build(), precision="float32", threads=2)
+    assert tr.bvh_info()["leaves"] >= 40
+    x, y = np.meshgrid((np.arange(256) + 0.5) / 256, (np.arange(96) + 0.5) / 96)
+    o = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, -1.7)])
+    d = np.column_stack([0.02 * (x.ravel() - 0.5), 0.02 * (y.ravel() - 0.5), np.ones(x.size)])
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    t0, t1 = np.zeros(len(o)), np.full(len(o), np.inf)
+    n_rays = assert_same_hits(tr, o, d, t0, t1)
+    h = tr.intersect(o, d, t0, t1)
+    hit = h.prim_id >= 0
+    assert hit.sum() > 0.9 * len(o)
+    np.testing.assert_array_equal(h.prim_id[hit], h.prim_id[hit] % 32)   # the first copy
+    if packets_possible(tr):
+        assert n_rays > 0.5 * len(o)
+    # Rays leaving the surface exactly at their hit points, up and down.
+    p = h.position[hit].astype(np.float64)
+    for sign in (1.0, -1.0):
+        dd = np.tile([0.0, 0.0, sign], (len(p), 1)) + 0.01 * (p - 0.5) * [1, 1, 0]
+        dd /= np.linalg.norm(dd, axis=1, keepdims=True)
+        assert_same_hits(tr, p, dd, np.zeros(len(p)), np.full(len(p), np.inf))
+        a, c, _ = both(tr, lambda: tr.occluded(p, dd, np.zeros(len(p)), np.full(len(p), 10.0)))
+        np.testing.assert_array_equal(a, c)
+    # A wide camera over a sphere: packets near 45 degrees mix the dominant axis of their rays.
+    tr2 = tracer(build("mixed"), precision="float32")
+    o2, d2, a0, a1 = camera(160, origin=(0.0, -2.6, 0.0), half=1.3)
+    assert np.ptp(np.argmax(np.abs(d2), 1)) > 0
+    assert_same_hits(tr2, o2, d2, a0, a1)

@@ -160,9 +160,9 @@ public:
         Real *t = alloc<Real>(n, inf), *bary = alloc<Real>(2 * n, 0), *pos = alloc<Real>(3 * n, 0);
         Real *perr = alloc<Real>(3 * n, 0), *ng = alloc<Real>(3 * n, 0), *ns = alloc<Real>(3 * n, 0);
         int32_t *prim = alloc<int32_t>(n, -1), *obj = alloc<int32_t>(n, -1), *mat = alloc<int32_t>(n, -1);
+        std::vector<size_t> np(size_t(parallel_workers(n, threads_)), 0);
         {
             nb::gil_scoped_release release;
-            std::vector<size_t> np(size_t(parallel_workers(n, threads_)), 0);
             parallel_for(n, threads_, [&](size_t b, size_t e, int w) {
                 np[size_t(w)] += intersect_batch(*tracer_, b, e, m, packets_, [&](size_t i) { return ray_at(r, i); },
                                 [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
@@ -183,8 +183,8 @@ public:
                     }
                 });
             });
-            last_packet_rays_ = sum(np);
         }
+        last_packet_rays_ = sum(np);  // with the GIL held again
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}), to_numpy(obj, {n}), to_numpy(mat, {n}),
                               to_numpy(bary, {n, 2}), to_numpy(pos, {n, 3}), to_numpy(perr, {n, 3}),
                               to_numpy(ng, {n, 3}), to_numpy(ns, {n, 3}));
@@ -196,9 +196,9 @@ public:
         const size_t n = r.n;
         Real *t = alloc<Real>(n, std::numeric_limits<Real>::infinity());
         int32_t *prim = alloc<int32_t>(n, -1);
+        std::vector<size_t> np(size_t(parallel_workers(n, threads_)), 0);
         {
             nb::gil_scoped_release release;
-            std::vector<size_t> np(size_t(parallel_workers(n, threads_)), 0);
             parallel_for(n, threads_, [&](size_t b, size_t e, int w) {
                 np[size_t(w)] += intersect_batch(*tracer_, b, e, m, packets_, [&](size_t i) { return ray_at(r, i); },
                                 [&](size_t i, const Ray<Real> &, const HitRecord<Real> &rec) {
@@ -206,8 +206,8 @@ public:
                     prim[i] = rec.prim;
                 });
             });
-            last_packet_rays_ = sum(np);
         }
+        last_packet_rays_ = sum(np);  // with the GIL held again
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}));
     }
 
@@ -216,14 +216,14 @@ public:
         const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
         const unsigned m = check_mask(mask);
         bool *out = alloc<bool>(r.n, false);
+        std::vector<size_t> np(size_t(parallel_workers(r.n, threads_)), 0);
         {
             nb::gil_scoped_release release;
-            std::vector<size_t> np(size_t(parallel_workers(r.n, threads_)), 0);
             parallel_for(r.n, threads_, [&](size_t b, size_t e, int w) {
                 np[size_t(w)] += occluded_batch(*tracer_, b, e, m, packets_, [&](size_t i) { return ray_at(r, i); }, out);
             });
-            last_packet_rays_ = sum(np);
         }
+        last_packet_rays_ = sum(np);  // with the GIL held again
         return to_numpy(out, {r.n});
     }
 
@@ -332,7 +332,7 @@ private:
     std::unique_ptr<Tracer<Real>> tracer_;
     std::unique_ptr<Shader<Real>> shader_;
     int threads_ = 0;
-    bool packets_ = true;          // coherent packets in intersect / intersect_ids / occluded
+    bool packets_ = true;          // coherent packets in intersect / intersect_ids / occluded / shade
     size_t last_packet_rays_ = 0;  // rays the last of those calls traced in packets
 };
 

@@ -42,6 +42,7 @@ constexpr float kPacketMaxOriginSpread = 0.1f;
 template <int K>
 struct alignas(32) Packet {
     static_assert(K % 8 == 0, "packets are whole AVX registers");
+    static_assert(K <= 32, "ray masks are uint32_t");
     float o[3][K], inv[3][K], tmin[K], limit[K];
     float sh[6][K];   // shared_axes: WatertightRay's ox, oy, oz, Sx, Sy, Sz per ray
     uint32_t active;  // bit k: ray k still traced (make_packet sets all K)

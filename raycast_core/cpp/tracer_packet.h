@@ -123,14 +123,15 @@ bool Tracer<Real>::packet_setup(const Ray<Real> *rays, unsigned mask, Packet<K> 
 }
 
 // Per-ray RayPre / WatertightRay, built only where a leaf needs them (scalar divisions cost a
-// tenth of the packet time): spheres, rays that do not share the dominant axis (test_pack ray by
-// ray) and single-level scenes whose objects differ in visibility (the slot loop).
+// tenth of the packet time): spheres (spheres_in_leaf) and rays that do not share the dominant
+// axis (test_pack or the slot loop, ray by ray). Shared-axis packets test triangles with
+// leaf_packet_avx2, which reads only the packet (and checks slot visibility itself).
 template <typename Real>
 template <int K>
 void Tracer<Real>::per_ray_setup(const Ray<Real> *rays, unsigned mask, const Packet<K> &P, RayPre<Real> *pre,
                                  WatertightRay<Real> *wr) const {
-    const bool slot_loop = !two_level_ && !(blases_[0]->bvh.uniform_vis & mask);
-    if (!S_ && P.shared_axes && !slot_loop) return;
+    (void)mask;
+    if (!S_ && P.shared_axes) return;
     for (int k = 0; k < K; ++k) {
         pre[k] = RayPre<Real>(rays[k]);
         wr[k] = WatertightRay<Real>(rays[k].o, rays[k].d);
@@ -148,6 +149,8 @@ uint32_t Tracer<Real>::packet_blas(size_t bi, Packet<K> &P, const RayPre<Real> *
 #if RC_BVH_AVX2
     if constexpr (std::is_same_v<Real, float>) {
         const Blas &B = *blases_[bi];
+        // Every float32 BVH has 8-wide nodes on an AVX2 CPU (build_blas), which packet_setup's
+        // check of the top BVH implies; an empty one would hold no primitives.
         if (B.bvh.wide8.empty()) return 0;
         const int32_t base = blas_base_[bi];
         // Objects differ in visibility and the mask excludes some: check per child and per slot.
@@ -164,6 +167,7 @@ uint32_t Tracer<Real>::packet_blas(size_t bi, Packet<K> &P, const RayPre<Real> *
             if (P.shared_axes) {
                 done = leaf_packet_avx2<K, kAny>(B, first, count, ray_bits, P, vis_mask, hit_k);
                 if constexpr (kAny) ray_bits &= ~done;
+                if (!S_) ray_bits = 0;  // triangles done; no spheres to test ray by ray
             }
             for (; ray_bits; ray_bits &= ray_bits - 1) {
                 const int k = __builtin_ctz(ray_bits);

@@ -1,10 +1,9 @@
 // watertight8.h - the float32 watertight ray-triangle test (triangle.h) on 8 AVX lanes.
 //
-// In: the three vertices of up to 8 triangles, already permuted for the ray(s) (x = axis kx,
-// y = ky, z = kz of WatertightRay), and the ray's WatertightRay values, either one ray against 8
-// triangles (ray values broadcast: the single-ray leaf, tracer.h) or one triangle against 8 rays
-// (triangle broadcast: the packet leaf, tracer_packet.h). Out: the mask of lanes that hit inside
-// (tmin, limit) and, for them, t and the barycentrics.
+// In: the three vertices of the triangle(s), already permuted for the rays (x = axis kx, y = ky,
+// z = kz of WatertightRay), and the rays' WatertightRay values, per lane; the packet leaf
+// (tracer_packet.h) broadcasts one triangle against 8 rays. Out: the mask of lanes that hit
+// inside (tmin, limit) and, for them, t and the barycentrics.
 //
 // Every lane performs the float operations of intersect_triangle_watertight<float> in the same
 // order, with no contraction (-ffp-contract=off): translation, shear, the edge functions as
