@@ -238,29 +238,29 @@ inline unsigned bvh4_children(const Bvh4Node &n, const WideRay<Real> &wr, unsign
 #endif
 }
 
-// Orders the hit children in `bits` near to far (ties: lower child index): the nearest becomes
-// `cur`, the others are pushed far to near, so the stack pops them near to far. One child costs no
-// stack traffic. Shared by the 4-wide (SSE/scalar) and 8-wide (AVX2) traversals; bits != 0.
+// Orders the hit children in `bits` near to far by their entry distances te (ties: lower child
+// index): the nearest becomes `cur`, the others are pushed far to near, so the stack pops them
+// near to far. One child costs no stack traffic. make(c) builds child c's stack entry. Shared by
+// the 4-wide (SSE/scalar), 8-wide (AVX2) and packet (frustum.h) traversals; bits != 0.
 #if defined(__GNUC__)
 #define RC_ALWAYS_INLINE inline __attribute__((always_inline))
 #else
 #define RC_ALWAYS_INLINE inline
 #endif
-template <int W, typename Entry, typename T>
-RC_ALWAYS_INLINE void order_children(unsigned bits, const T *te, const uint32_t *ref, const uint8_t *count,
-                           Entry *stack, int &sp, Entry &cur) {
+template <int W, typename Entry, typename T, typename Make>
+RC_ALWAYS_INLINE void order_children(unsigned bits, const T *te, Make &&make, Entry *stack, int &sp, Entry &cur) {
     const int c0 = __builtin_ctz(bits);
     bits &= bits - 1;
     if (!bits) {
-        cur = Entry{ref[c0], count[c0], te[c0]};
+        cur = make(c0);
         return;
     }
     const int c1 = __builtin_ctz(bits);
     bits &= bits - 1;
     if (!bits) {
         const int a = te[c1] < te[c0] ? c1 : c0, b = a == c0 ? c1 : c0;
-        stack[sp++] = Entry{ref[b], count[b], te[b]};
-        cur = Entry{ref[a], count[a], te[a]};
+        stack[sp++] = make(b);
+        cur = make(a);
         return;
     }
     // Three or more: insertion sort near to far.
@@ -273,11 +273,8 @@ RC_ALWAYS_INLINE void order_children(unsigned bits, const T *te, const uint32_t 
         while (j > 0 && te[idx[j - 1]] > te[c]) { idx[j] = idx[j - 1]; --j; }
         idx[j] = c;
     }
-    for (int j = k - 1; j > 0; --j) {
-        const int c = idx[j];
-        stack[sp++] = Entry{ref[c], count[c], te[c]};
-    }
-    cur = Entry{ref[idx[0]], count[idx[0]], te[idx[0]]};
+    for (int j = k - 1; j > 0; --j) stack[sp++] = make(idx[j]);
+    cur = make(idx[0]);
 }
 
 template <bool kCheckVis, typename Real, typename Leaf>
@@ -300,7 +297,7 @@ inline bool bvh_traverse_wide(const Bvh &bvh, const RayPre<Real> &ray, unsigned 
             Real te[4];
             unsigned bits = bvh4_children<kCheckVis>(n, wr, mask, limit, te);
             if (bits) {
-                order_children<4>(bits, te, n.ref, n.count, stack, sp, cur);
+                order_children<4>(bits, te, [&](int c) { return Entry{n.ref[c], n.count[c], te[c]}; }, stack, sp, cur);
                 continue;
             }
         }
@@ -361,7 +358,7 @@ RC_TARGET_AVX2 bool bvh8_traverse(const Bvh &bvh, const RayPre<float> &ray, unsi
             _mm256_store_ps(te, t0);
             bits &= unsigned(_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ)));
             if (bits) {
-                order_children<8>(bits, te, n.ref, n.count, stack, sp, cur);
+                order_children<8>(bits, te, [&](int c) { return Entry{n.ref[c], n.count[c], te[c]}; }, stack, sp, cur);
                 continue;
             }
         }

@@ -235,21 +235,9 @@ RC_TARGET_AVX2 void bvh8_traverse_packet(const Bvh &bvh, Packet<K> &p, unsigned 
                 bits &= vis;
             }
             if (bits) {
-                // Nearest child next, the others pushed far to near (bvh.h order_children).
                 const uint32_t node = cur.ref;
-                int idx[8], m = 0;
-                for (unsigned b = bits; b; b &= b - 1) {
-                    const int c = __builtin_ctz(b);
-                    int j = m++;
-                    while (j > 0 && te[idx[j - 1]] > te[c]) { idx[j] = idx[j - 1]; --j; }
-                    idx[j] = c;
-                }
-                for (int j = m - 1; j > 0; --j) {
-                    const int c = idx[j];
-                    stack[sp++] = Entry{n.ref[c], n.count[c], te[c], node, uint32_t(c)};
-                }
-                const int c = idx[0];
-                cur = Entry{n.ref[c], n.count[c], te[c], node, uint32_t(c)};
+                order_children<8>(bits, te, [&](int c) { return Entry{n.ref[c], n.count[c], te[c], node, uint32_t(c)}; },
+                                  stack, sp, cur);
                 continue;
             }
         }

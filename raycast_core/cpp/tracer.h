@@ -294,8 +294,7 @@ private:
     template <int K>
     bool packet_setup(const Ray<Real> *rays, unsigned mask, Packet<K> &P) const;
     template <int K>
-    void per_ray_setup(const Ray<Real> *rays, unsigned mask, const Packet<K> &P, RayPre<Real> *pre,
-                       WatertightRay<Real> *wr) const;
+    void per_ray_setup(const Ray<Real> *rays, const Packet<K> &P, RayPre<Real> *pre, WatertightRay<Real> *wr) const;
     template <int K, bool kAny, typename Accept>
     uint32_t packet_blas(size_t bi, Packet<K> &P, const RayPre<Real> *pre, const WatertightRay<Real> *wr,
                          unsigned mask, Accept &accept) const;
@@ -363,6 +362,17 @@ private:
         return best;
     }
 
+    // Any plane visible to mask hit in (tmin, tmax).
+    bool planes_occlude(const Ray<Real> &ray, unsigned mask) const {
+        for (size_t k = 0; k < P_; ++k) {
+            Real t;
+            if ((vis_[T_ + S_ + k] & mask) &&
+                intersect_plane(ray.o, ray.d, load3<Real>(&pn_[3 * k]), pD_[k], ray.tmin, ray.tmax, t))
+                return true;
+        }
+        return false;
+    }
+
     template <typename Accept>
     void planes_closest(const Ray<Real> &ray, unsigned mask, Real &limit, Accept &accept) const {
         for (size_t k = 0; k < P_; ++k) {
@@ -396,12 +406,7 @@ private:
     bool any_impl(const Ray<Real> &ray, unsigned mask) const {
         if (!ray.valid()) return false;
         const RayPre<Real> r(ray);
-        for (size_t k = 0; k < P_; ++k) {
-            Real t;
-            if ((vis_[T_ + S_ + k] & mask) &&
-                intersect_plane(ray.o, ray.d, load3<Real>(&pn_[3 * k]), pD_[k], ray.tmin, ray.tmax, t))
-                return true;
-        }
+        if (planes_occlude(ray, mask)) return true;
         const WatertightRay<Real> wr(ray.o, ray.d);
         const Real limit = ray.tmax;
         auto visit = [&](size_t bi) {

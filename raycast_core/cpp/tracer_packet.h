@@ -128,9 +128,8 @@ bool Tracer<Real>::packet_setup(const Ray<Real> *rays, unsigned mask, Packet<K> 
 // leaf_packet_avx2, which reads only the packet (and checks slot visibility itself).
 template <typename Real>
 template <int K>
-void Tracer<Real>::per_ray_setup(const Ray<Real> *rays, unsigned mask, const Packet<K> &P, RayPre<Real> *pre,
+void Tracer<Real>::per_ray_setup(const Ray<Real> *rays, const Packet<K> &P, RayPre<Real> *pre,
                                  WatertightRay<Real> *wr) const {
-    (void)mask;
     if (!S_ && P.shared_axes) return;
     for (int k = 0; k < K; ++k) {
         pre[k] = RayPre<Real>(rays[k]);
@@ -255,7 +254,7 @@ bool Tracer<Real>::intersect_packet(const Ray<Real> *rays, unsigned mask, HitRec
         if (!packet_setup(rays, mask, P)) return false;
         RayPre<float> pre[K];
         WatertightRay<float> wr[K];
-        per_ray_setup(rays, mask, P, pre, wr);
+        per_ray_setup(rays, P, pre, wr);
         HitRecord<float> best[K];
         auto accept = [&](int k, float t, int32_t id, float b0, float b1, float b2, uint32_t slot, uint32_t bi) {
             HitRecord<float> &h = best[k];
@@ -286,18 +285,13 @@ bool Tracer<Real>::occluded_packet(const Ray<Real> *rays, unsigned mask, bool *o
         if (!packet_setup(rays, mask, P)) return false;
         // Planes first, as any_impl does; rays they occlude leave the packet.
         for (int k = 0; k < K; ++k) {
-            out[k] = false;
-            for (size_t q = 0; q < P_ && !out[k]; ++q) {
-                float t;
-                out[k] = (vis_[T_ + S_ + q] & mask) &&
-                         intersect_plane(rays[k].o, rays[k].d, load3<float>(&pn_[3 * q]), pD_[q], rays[k].tmin, rays[k].tmax, t);
-            }
+            out[k] = planes_occlude(rays[k], mask);
             if (out[k]) P.active &= ~(1u << k);
         }
         if (!P.active) return true;
         RayPre<float> pre[K];
         WatertightRay<float> wr[K];
-        per_ray_setup(rays, mask, P, pre, wr);
+        per_ray_setup(rays, P, pre, wr);
         int none = 0;
         for (uint32_t h = packet_scene<K, true>(P, pre, wr, mask, none); h; h &= h - 1) out[__builtin_ctz(h)] = true;
         return true;
