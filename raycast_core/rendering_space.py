@@ -39,8 +39,8 @@ def rendering_offset(scene, camera, mode: str = "auto") -> np.ndarray:
         return np.zeros(3)
     if mode != "auto":
         raise ValueError(f"render_space must be one of {RENDER_SPACES}, got {mode!r}")
-    lo, hi = _bounds(scene)
-    if lo is None:                      # planes only: nothing bounded to judge by
+    lo, hi = scene.bounds()
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):   # planes only: nothing to judge by
         return np.zeros(3)
     ext = float(np.max(hi - lo))
     cell = 2.0 ** round(math.log2(ext)) if ext > 0 and math.isfinite(ext) else 1.0
@@ -52,25 +52,6 @@ def rendering_offset(scene, camera, mode: str = "auto") -> np.ndarray:
     if not np.all(np.isfinite(pos)) or float(np.max(np.abs(centre))) < FAR_CELLS * cell:
         return np.zeros(3)
     return np.round(pos / cell) * cell
-
-
-def _bounds(scene):
-    """(lo, hi) over vertex positions and spheres (all vertices, used or not: O(V), no sort, so
-    cheap on every viewport pass); (None, None) when there is nothing bounded."""
-    parts_lo, parts_hi = [], []
-    if len(scene.positions):
-        parts_lo.append(scene.positions.min(0))
-        parts_hi.append(scene.positions.max(0))
-    if scene.num_spheres:
-        r = scene.sphere_radius[:, None]
-        parts_lo.append((scene.sphere_center - r).min(0))
-        parts_hi.append((scene.sphere_center + r).max(0))
-    if not parts_lo:
-        return None, None
-    lo, hi = np.min(parts_lo, 0), np.max(parts_hi, 0)
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-        return None, None
-    return lo, hi
 
 
 def translate_scene(scene, offset):

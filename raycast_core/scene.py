@@ -216,7 +216,11 @@ class Scene:
         lo = np.full(3, np.inf)
         hi = np.full(3, -np.inf)
         if self.num_triangles:
-            used = self.positions[np.unique(self.triangles)]
+            # Vertices some triangle uses (a mask, O(V + T): no sort; the renderer calls this on
+            # every pass, rendering_space.py).
+            used_mask = np.zeros(len(self.positions), bool)
+            used_mask[self.triangles.ravel()] = True
+            used = self.positions[used_mask]
             lo = np.minimum(lo, used.min(0))
             hi = np.maximum(hi, used.max(0))
         if self.num_spheres:
