@@ -65,24 +65,20 @@ struct BvhNode {
 };
 static_assert(sizeof(BvhNode) == 32, "BVH nodes must stay 32 bytes");
 
-struct alignas(64) Bvh4Node {
-    float lo[3][4], hi[3][4];
-    uint32_t ref[4];
-    uint8_t count[4];
-    uint8_t vis[4];
-    uint32_t pad[2];
+// Wide node with W children (layout in the file comment): Bvh4Node (128 bytes, SSE traversal)
+// and Bvh8Node (256 bytes; float32 tracers on CPUs with AVX2 (runtime dispatch, cpu_has_avx2),
+// tested by bvh8_traverse with one AVX register per bound).
+template <int W>
+struct alignas(64) BvhWideNode {
+    float lo[3][W], hi[3][W];
+    uint32_t ref[W];
+    uint8_t count[W];
+    uint8_t vis[W];
+    uint32_t pad[W / 2];
 };
+using Bvh4Node = BvhWideNode<4>;
+using Bvh8Node = BvhWideNode<8>;
 static_assert(sizeof(Bvh4Node) == 128, "wide BVH nodes must stay 128 bytes");
-
-// 8-wide node (256 bytes), the same fields for 8 children; used by float32 tracers on CPUs with
-// AVX2 (runtime dispatch, cpu_has_avx2), tested by bvh8_traverse with one AVX register per bound.
-struct alignas(64) Bvh8Node {
-    float lo[3][8], hi[3][8];
-    uint32_t ref[8];
-    uint8_t count[8];
-    uint8_t vis[8];
-    uint32_t pad[4];
-};
 static_assert(sizeof(Bvh8Node) == 256, "8-wide BVH nodes must stay 256 bytes");
 
 constexpr int kMaxLeafSize = 8;
