@@ -21,7 +21,7 @@ import sys
 
 import numpy as np
 
-from common import machine, markdown_table, sample_times, save_figure, uv_sphere_mesh, write_out
+from common import machine, markdown_table, plot_figure, sample_times, uv_sphere_mesh, write_out
 
 from raycast_core import Material, RenderSettings, SceneBuilder, VIS_ALL, render  # noqa: E402
 from raycast_core import _core, demo_scenes  # noqa: E402
@@ -179,10 +179,7 @@ def main(argv=None) -> int:
           f"the machine is shared, so the Pareto front (Whitted scene) uses the min: "
           + ", ".join(plot[i][0] for i in front), "", markdown_table(header, rows), ""]
     path = write_out("accuracy_time.md", "\n".join(md))
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+    def draw(plt):
         fig, ax = plt.subplots(figsize=(7, 5))
         ts = np.array([t for _, t, _, _ in plot]) * 1e3
         es = np.array([max(e, 1e-8) for _, _, e, _ in plot])
@@ -195,9 +192,9 @@ def main(argv=None) -> int:
         ax.set_xlabel("render time (ms, min of repeats, 1 thread)"), ax.set_ylabel("RMSE vs converged reference")
         ax.set_title(f"Whitted scene {W}x{H}: time vs error")
         ax.legend()
-        save_figure(fig, "accuracy_time.png")
-    except ImportError:
-        print("matplotlib missing: no plot")
+        return fig
+
+    plot_figure("accuracy_time.png", draw)
     print(f"wrote {path}")
     return 0
 

@@ -46,6 +46,19 @@ def best_interleaved(fns: dict, repeats: int) -> dict:
     return best
 
 
+def plot_figure(name: str, draw) -> str | None:
+    """draw(plt) -> figure, saved as OUT_DIR/name (save_figure); None, with a message, when
+    matplotlib is missing (the tables are written anyway)."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib missing: no plot")
+        return None
+    return save_figure(draw(plt), name)
+
+
 def save_figure(fig, name: str) -> str:
     """tight_layout + savefig into OUT_DIR; returns the path."""
     path = os.path.join(OUT_DIR, name)

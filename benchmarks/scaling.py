@@ -23,7 +23,7 @@ import sys
 
 import numpy as np
 
-from common import best_time, camera_rays, machine, markdown_table, mesh_scene, save_figure, write_out
+from common import best_time, camera_rays, machine, markdown_table, mesh_scene, plot_figure, write_out
 
 from raycast_core import RenderSettings  # noqa: E402
 from raycast_core.backend_cpp import CppTracer  # noqa: E402
@@ -92,10 +92,7 @@ def main(argv=None) -> int:
           f"## Threads ({scene.num_triangles} triangles, {res}x{res})", "",
           markdown_table(["threads", "Mrays/s", "speed-up"], th_rows), ""]
     path = write_out("scaling.md", "\n".join(md))
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+    def draw(plt):
         Ts = np.array([p[0] for p in plot], float)
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
         a1.loglog(Ts, [p[1] * 1e3 for p in plot], "o-", label="build (1 thread)")
@@ -104,9 +101,9 @@ def main(argv=None) -> int:
         a2.semilogx(Ts, [p[2] for p in plot], "o-", label="trace ns/ray")
         a2.semilogx(Ts, np.log2(Ts) * plot[-1][2] / np.log2(Ts[-1]), "k--", label="log n")
         a2.set_xlabel("triangles"), a2.set_ylabel("ns per primary ray"), a2.legend()
-        save_figure(fig, "scaling.png")
-    except ImportError:
-        print("matplotlib missing: no plot")
+        return fig
+
+    plot_figure("scaling.png", draw)
     print(f"wrote {path}")
     return 0
 
