@@ -38,8 +38,6 @@
 // visited next, the others are pushed far to near with their entry distances; popped entries whose
 // entry distance is beyond the current limit are skipped. `limit` is a reference: the leaf
 // callback shrinks it as closer hits are found (closest hit), or returns true to stop (any hit).
-// Any-hit traversals (bvh_traverse<true>) skip the sort: whether some leaf reports a hit does not
-// depend on the order. The 8-wide traversal prefetches the children it pushes (prefetch_pushed).
 #pragma once
 
 #include <cstdint>
@@ -242,10 +240,8 @@ inline unsigned bvh4_children(const Bvh4Node &n, const WideRay<Real> &wr, unsign
 // the 4-wide (SSE/scalar), 8-wide (AVX2) and packet (frustum.h) traversals; bits != 0.
 #if defined(__GNUC__)
 #define RC_ALWAYS_INLINE inline __attribute__((always_inline))
-#define RC_ALWAYS_INLINE_LAMBDA __attribute__((always_inline))
 #else
 #define RC_ALWAYS_INLINE inline
-#define RC_ALWAYS_INLINE_LAMBDA
 #endif
 template <int W, typename Entry, typename T, typename Make>
 RC_ALWAYS_INLINE void order_children(unsigned bits, const T *te, Make &&make, Entry *stack, int &sp, Entry &cur) {
@@ -277,16 +273,7 @@ RC_ALWAYS_INLINE void order_children(unsigned bits, const T *te, Make &&make, En
     cur = make(idx[0]);
 }
 
-// Any-hit queries (kAnyHit) only ask whether some leaf reports a hit, which does not depend on
-// the order in which the entered children are visited: they are taken in child order, without
-// the near-to-far sort, and popped entries need no limit check (the limit never shrinks).
-template <int W, typename Entry, typename Make>
-RC_ALWAYS_INLINE void push_children(unsigned bits, Make &&make, Entry *stack, int &sp, Entry &cur) {
-    cur = make(__builtin_ctz(bits));
-    for (bits &= bits - 1; bits; bits &= bits - 1) stack[sp++] = make(__builtin_ctz(bits));
-}
-
-template <bool kCheckVis, bool kAnyHit, typename Real, typename Leaf>
+template <bool kCheckVis, typename Real, typename Leaf>
 inline bool bvh_traverse_wide(const Bvh &bvh, const RayPre<Real> &ray, unsigned mask, const Real &limit, Leaf &leaf) {
     const Bvh4Node *N = bvh.wide.data();
     struct Entry {
@@ -306,51 +293,26 @@ inline bool bvh_traverse_wide(const Bvh &bvh, const RayPre<Real> &ray, unsigned 
             Real te[4];
             unsigned bits = bvh4_children<kCheckVis>(n, wr, mask, limit, te);
             if (bits) {
-                auto make = [&](int c) { return Entry{n.ref[c], n.count[c], te[c]}; };
-                if constexpr (kAnyHit) push_children<4>(bits, make, stack, sp, cur);
-                else order_children<4>(bits, te, make, stack, sp, cur);
+                order_children<4>(bits, te, [&](int c) { return Entry{n.ref[c], n.count[c], te[c]}; }, stack, sp, cur);
                 continue;
             }
         }
         for (;;) {
             if (sp == 0) return false;
             --sp;
-            if (kAnyHit || !(stack[sp].t > limit)) break;  // still reachable: its entry is not past the limit
+            if (!(stack[sp].t > limit)) break;  // still reachable: its entry is not past the limit
         }
         cur = stack[sp];
     }
 }
 
-// The leaf-prefetch callback of traversals whose caller has nothing to prefetch.
-struct NoPrefetch {
-    void operator()(uint32_t, unsigned) const {}
-};
-
 #if RC_BVH_AVX2
-// Software prefetch of the entries just pushed (stack[from, to)): an interior child's node (its
-// four cache lines), a leaf child's primitive data through prefetch_leaf(first, count). They are
-// popped after the nearest child's subtree, by then usually in cache: on rays whose memory
-// accesses miss the caches (incoherent rays, meshes of 100k triangles and more) this overlaps
-// those misses with the work on the nearest child. Speed only: nothing is read from the lines.
-template <typename Entry, typename PrefetchLeaf>
-RC_ALWAYS_INLINE void prefetch_pushed(const Bvh8Node *N, const Entry *stack, int from, int to, PrefetchLeaf &prefetch_leaf) {
-    for (int k = from; k < to; ++k) {
-        if (stack[k].count) {
-            prefetch_leaf(stack[k].ref, unsigned(stack[k].count));
-            continue;
-        }
-        const char *q = reinterpret_cast<const char *>(N + stack[k].ref);
-        for (int line = 0; line < int(sizeof(Bvh8Node)); line += 64) _mm_prefetch(q + line, _MM_HINT_T0);
-    }
-}
-
 // The 8-wide traversal (float rays): bvh_traverse_wide's algorithm with 8 children per node; the
 // child test is the 4-wide SSE test's arithmetic on 8 lanes (vmaxps / vminps keep the old bound
 // on NaN as maxps / minps do; the comparison is the ordered <=), so the leaves reached are
 // again a superset of the binary traversal's and results are identical.
-template <bool kCheckVis, bool kAnyHit, typename Leaf, typename Prefetch>
-RC_TARGET_AVX2 bool bvh8_traverse(const Bvh &bvh, const RayPre<float> &ray, unsigned mask, const float &limit, Leaf &leaf,
-                                  Prefetch &prefetch) {
+template <bool kCheckVis, typename Leaf>
+RC_TARGET_AVX2 bool bvh8_traverse(const Bvh &bvh, const RayPre<float> &ray, unsigned mask, const float &limit, Leaf &leaf) {
     const Bvh8Node *N = bvh.wide8.data();
     struct Entry {
         uint32_t ref;
@@ -392,40 +354,33 @@ RC_TARGET_AVX2 bool bvh8_traverse(const Bvh &bvh, const RayPre<float> &ray, unsi
             _mm256_store_ps(te, t0);
             bits &= unsigned(_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ)));
             if (bits) {
-                auto make = [&](int c) { return Entry{n.ref[c], n.count[c], te[c]}; };
-                const int sp0 = sp;
-                if constexpr (kAnyHit) push_children<8>(bits, make, stack, sp, cur);
-                else order_children<8>(bits, te, make, stack, sp, cur);
-                prefetch_pushed(N, stack, sp0, sp, prefetch);
+                order_children<8>(bits, te, [&](int c) { return Entry{n.ref[c], n.count[c], te[c]}; }, stack, sp, cur);
                 continue;
             }
         }
         for (;;) {
             if (sp == 0) return false;
             --sp;
-            if (kAnyHit || !(stack[sp].t > limit)) break;
+            if (!(stack[sp].t > limit)) break;
         }
         cur = stack[sp];
     }
 }
 #endif
 
-// kAnyHit: the leaf callback returns true on any hit and never shrinks limit (occlusion queries);
-// children are then visited in child order (push_children). Otherwise near to far.
-template <bool kAnyHit = false, typename Real, typename Leaf, typename Prefetch = NoPrefetch>
-inline bool bvh_traverse(const Bvh &bvh, const RayPre<Real> &ray, unsigned mask, const Real &limit, Leaf &&leaf,
-                         Prefetch &&prefetch = {}) {
+template <typename Real, typename Leaf>
+inline bool bvh_traverse(const Bvh &bvh, const RayPre<Real> &ray, unsigned mask, const Real &limit, Leaf &&leaf) {
 #if RC_BVH_AVX2
     if constexpr (std::is_same_v<Real, float>) {
         if (!bvh.wide8.empty()) {
-            if (bvh.uniform_vis & mask) return bvh8_traverse<false, kAnyHit>(bvh, ray, mask, limit, leaf, prefetch);
-            return bvh8_traverse<true, kAnyHit>(bvh, ray, mask, limit, leaf, prefetch);
+            if (bvh.uniform_vis & mask) return bvh8_traverse<false>(bvh, ray, mask, limit, leaf);
+            return bvh8_traverse<true>(bvh, ray, mask, limit, leaf);
         }
     }
 #endif
     if (bvh.wide.empty()) return false;
-    if (bvh.uniform_vis & mask) return bvh_traverse_wide<false, kAnyHit>(bvh, ray, mask, limit, leaf);
-    return bvh_traverse_wide<true, kAnyHit>(bvh, ray, mask, limit, leaf);
+    if (bvh.uniform_vis & mask) return bvh_traverse_wide<false>(bvh, ray, mask, limit, leaf);
+    return bvh_traverse_wide<true>(bvh, ray, mask, limit, leaf);
 }
 
 }  // namespace rc

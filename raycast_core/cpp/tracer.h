@@ -274,44 +274,13 @@ private:
     struct PackRay {
         __m128 ox, oy, oz, Sx, Sy, Sz, tmin;
         int kx, ky, kz;
-        PackRay() = default;
         explicit PackRay(const WatertightRay<float> &w, float tmin_)
             : ox(_mm_set1_ps(w.ox)), oy(_mm_set1_ps(w.oy)), oz(_mm_set1_ps(w.oz)), Sx(_mm_set1_ps(w.Sx)),
               Sy(_mm_set1_ps(w.Sy)), Sz(_mm_set1_ps(w.Sz)), tmin(_mm_set1_ps(tmin_)), kx(w.kx), ky(w.ky), kz(w.kz) {}
     };
     template <typename Hit>
     bool test_pack(const Blas &B, size_t p, const PackRay &pr, float limit, Hit &&hit) const;
-    // Asks for the cache lines of the packets of leaf slots [first, first + count) (packs cover
-    // every slot, spheres included; bvh.h prefetch_pushed says why).
-    static RC_ALWAYS_INLINE void prefetch_packs(const Blas &B, uint32_t first, unsigned count) {
-        const char *q = reinterpret_cast<const char *>(B.packs.data() + first / 4);
-        const char *e = reinterpret_cast<const char *>(B.packs.data() + (size_t(first) + count + 3) / 4);
-        for (; q < e; q += 64) _mm_prefetch(q, _MM_HINT_T0);
-    }
 #endif
-
-    // A ray's triangle-test constants (WatertightRay and, float32 with SSE, PackRay), computed at
-    // the first leaf it reaches: many rays never reach one (incoherent ones at 100k triangles
-    // visit 0.5 leaves on average), and the constants cost three divisions and seven broadcasts.
-    struct LeafRay {
-        const Ray<Real> &ray;
-        bool ready = false;
-        WatertightRay<Real> wr;
-#if RC_BVH_SSE
-        PackRay pr;
-#endif
-        explicit LeafRay(const Ray<Real> &r) : ray(r) {}
-        RC_ALWAYS_INLINE const LeafRay &get() {
-            if (!ready) {
-                wr = WatertightRay<Real>(ray.o, ray.d);
-#if RC_BVH_SSE
-                if constexpr (std::is_same_v<Real, float>) pr = PackRay(wr, ray.tmin);
-#endif
-                ready = true;
-            }
-            return *this;
-        }
-    };
 
 #if RC_BVH_AVX2
     // The triangles of leaf slots [first, first + count) against the packet rays in ray_bits, rays
@@ -344,7 +313,7 @@ private:
         HitRecord<Real> best;
         if (!ray.valid()) return best;
         const RayPre<Real> r(ray);
-        LeafRay lr(ray);
+        const WatertightRay<Real> wr(ray.o, ray.d);
         Real limit = ray.tmax;
         auto accept = [&](Real t, int32_t id, Real b0, Real b1, Real b2, uint32_t slot = UINT32_MAX, uint32_t bi = 0) {
             if (t < best.t || (t == best.t && id < best.prim)) {
@@ -361,24 +330,23 @@ private:
             // smallest (t, id)).
             if constexpr (std::is_same_v<Real, float> && TT == TriangleTest::watertight) {
                 if (B.bvh.uniform_vis & mask) {
+                    const PackRay pr(wr, r.tmin);
                     auto hit = [&](float t, int32_t id, float b0, float b1, float b2, uint32_t slot) {
                         accept(t, base + id, b0, b1, b2, slot, uint32_t(bi));
                         return false;
                     };
-                    bvh_traverse(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) RC_ALWAYS_INLINE_LAMBDA {
-                        const PackRay &pr = lr.get().pr;
+                    bvh_traverse(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) {
                         for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
                             test_pack(B, p, pr, limit, hit);
                         if (S_) spheres_in_leaf(B, first, count, r, limit, mask, [&](Real t, int32_t id) { accept(t, base + id, 0, 0, 0, UINT32_MAX, uint32_t(bi)); return false; });
                         return false;
-                    }, [&](uint32_t first, unsigned count) RC_ALWAYS_INLINE_LAMBDA { prefetch_packs(B, first, count); });
+                    });
                     return false;
                 }
             }
 #endif
             const Slots S(B);
             bvh_traverse(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) {
-                const WatertightRay<Real> &wr = lr.get().wr;
                 for (size_t s = first; s < size_t(first) + count; ++s) {
                     if (!(S.vis[s] & mask)) continue;
                     TriHit<Real> h;
@@ -439,26 +407,25 @@ private:
         if (!ray.valid()) return false;
         const RayPre<Real> r(ray);
         if (planes_occlude(ray, mask)) return true;
-        LeafRay lr(ray);
+        const WatertightRay<Real> wr(ray.o, ray.d);
         const Real limit = ray.tmax;
         auto visit = [&](size_t bi) {
             const Blas &B = *blases_[bi];
 #if RC_BVH_SSE
             if constexpr (std::is_same_v<Real, float> && TT == TriangleTest::watertight) {
                 if (B.bvh.uniform_vis & mask) {
+                    const PackRay pr(wr, r.tmin);
                     auto hit = [](float, int32_t, float, float, float, uint32_t) { return true; };
-                    return bvh_traverse<true>(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) RC_ALWAYS_INLINE_LAMBDA {
-                        const PackRay &pr = lr.get().pr;
+                    return bvh_traverse(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) {
                         for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
                             if (test_pack(B, p, pr, limit, hit)) return true;
                         return S_ && spheres_in_leaf(B, first, count, r, limit, mask, [](Real, int32_t) { return true; });
-                    }, [&](uint32_t first, unsigned count) RC_ALWAYS_INLINE_LAMBDA { prefetch_packs(B, first, count); });
+                    });
                 }
             }
 #endif
             const Slots S(B);
-            return bvh_traverse<true>(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) {
-                const WatertightRay<Real> &wr = lr.get().wr;
+            return bvh_traverse(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) {
                 for (size_t s = first; s < size_t(first) + count; ++s) {
                     TriHit<Real> h;
                     if ((S.vis[s] & mask) && test_slot<TT>(S, s, r, wr, limit, h)) return true;
@@ -466,17 +433,16 @@ private:
                 return false;
             });
         };
-        if constexpr (kTwo) return each_blas<true>(r, mask, limit, visit);
+        if constexpr (kTwo) return each_blas(r, mask, limit, visit);
         else return visit(0);
     }
 
     // Calls f(blas index) for every BLAS the ray may reach (f returns true to stop): the single
     // BLAS, or the two-level tracer's BLASes whose bounds the ray enters in [tmin, limit] and whose
     // object is visible to mask (a top-level traversal with the same box tests as bvh.h's).
-    // kAnyHit: f only reports hits (any_impl), the top level is then visited in child order.
-    template <bool kAnyHit = false, typename F>
+    template <typename F>
     bool each_blas(const RayPre<Real> &r, unsigned mask, const Real &limit, F &&f) const {
-        return bvh_traverse<kAnyHit>(tlas_, r, mask, limit, [&](uint32_t first, unsigned count) {
+        return bvh_traverse(tlas_, r, mask, limit, [&](uint32_t first, unsigned count) {
             for (uint32_t s = first; s < first + count; ++s) {
                 const uint32_t bi = tlas_ids_[tlas_.order[s]];
                 if ((blas_vis_[bi] & mask) && f(size_t(bi))) return true;

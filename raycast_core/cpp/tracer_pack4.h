@@ -16,7 +16,7 @@ RC_ALWAYS_INLINE __m128 edge4(__m128 a, __m128 b, __m128 c, __m128 d) {
 
 template <typename Real>
 template <typename Hit>
-RC_ALWAYS_INLINE bool Tracer<Real>::test_pack(const Blas &B, size_t p, const PackRay &pr, float limit, Hit &&hit) const {
+bool Tracer<Real>::test_pack(const Blas &B, size_t p, const PackRay &pr, float limit, Hit &&hit) const {
     const TriPack4 &pk = B.packs[p];
     const __m128 az = _mm_sub_ps(_mm_load_ps(pk.v[pr.kz]), pr.oz);
     const __m128 bz = _mm_sub_ps(_mm_load_ps(pk.v[3 + pr.kz]), pr.oz);
