@@ -2,7 +2,8 @@
 //
 // Every array the module receives is checked (dtype, shape, C-contiguity, finite values where the
 // geometry needs them, index ranges); a failure raises ValueError naming the array and the
-// problem. No math lives here: tracing is tracer.h, shading shade.h, threading threads.h.
+// problem. No math lives here: tracing is tracer.h, shading shade.h, threading threads.h, samples
+// sampler.h, camera rays camera_rays.h, reconstruction film.h, one render tile tile.h.
 //
 // Classes Tracer32 / Tracer64 (precision float32 / float64):
 //   TracerXX(arrays: dict[str, ndarray], triangle_test: int, sphere_test: int, offset: int,
@@ -21,7 +22,15 @@
 //   .last_packet_rays (int): rays the last of those calls traced in packets
 //   .shade(o, d, tmin, tmax, shadows, shadow_lights, reflection, refraction, max_depth)
 //        -> (radiance, hit, t, position, normal, object_id, material, counts dict)
+//   .render_tile(camera, x0, y0, x1, y1, samples, seed, filter_kind, filter_width, transparent,
+//                shadows, shadow_lights, reflection, refraction, max_depth)
+//        -> (rgba (h,w,4) f32, hit (P,), position (P,3) f64, normal (P,3) f32, object_id (P,),
+//            material (P,), counts dict, (seconds rays, trace, splat)); P = h*w pixels of the tile
 // Ray arrays must be in the tracer precision (the Python wrapper converts).
+// Functions: pixel_samples(x0, y0, x1, y1, samples, seed) -> (px, py, rows, cols);
+//   camera_rays(camera, px, py) -> (origins, directions, tmin, tmax) float64;
+//   splat(px, py, values, x0, y0, x1, y1, width, height, samples, filter_kind, filter_width) -> (h,w,4) f32.
+// `camera` is the dict backend_cpp.camera_frame builds (check_camera in bindings_arrays.h).
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/string.h>
@@ -31,6 +40,7 @@
 
 #include "shade.h"
 #include "threads.h"
+#include "tile.h"
 
 namespace nb = nanobind;
 using namespace rc;
@@ -230,15 +240,7 @@ public:
     nb::tuple shade(const AnyArray &o, const AnyArray &d, const AnyArray &tmin, const AnyArray &tmax, bool shadows,
                     const AnyArray &shadow_lights, bool reflection, bool refraction, int max_depth) {
         const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
-        const size_t L = shader_->num_lights();
-        const bool *sl = check_array<bool>(shadow_lights, "shadow_lights", {int64_t(L)});
-        if (max_depth < 0 || max_depth > 64) fail("max_depth must be in [0, 64], got " + std::to_string(max_depth));
-        EffectPlanC plan;
-        plan.shadows = shadows;
-        plan.shadow_lights.assign(sl, sl + L);
-        plan.reflection = reflection;
-        plan.refraction = refraction;
-        plan.max_depth = max_depth;
+        const EffectPlanC plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth);
         const size_t n = r.n;
         float *rad = alloc<float>(3 * n, 0.f), *nrm = alloc<float>(3 * n, 0.f);
         bool *hit = alloc<bool>(n, false);
@@ -272,13 +274,42 @@ public:
         last_packet_rays_ = sum(np);
         RayCounts total;
         for (const RayCounts &c : counts) total += c;
-        nb::dict cd;
-        cd["camera"] = total.camera;
-        cd["shadow"] = total.shadow;
-        cd["reflection"] = total.reflection;
-        cd["refraction"] = total.refraction;
         return nb::make_tuple(to_numpy(rad, {n, 3}), to_numpy(hit, {n}), to_numpy(t, {n}), to_numpy(pos, {n, 3}),
-                              to_numpy(nrm, {n, 3}), to_numpy(obj, {n}), to_numpy(mat, {n}), cd);
+                              to_numpy(nrm, {n, 3}), to_numpy(obj, {n}), to_numpy(mat, {n}), counts_dict(total));
+    }
+
+    // One tile of the renderer (tile.h): samples, camera rays, shading and reconstruction in C++.
+    nb::tuple render_tile(const nb::dict &camera, int64_t x0, int64_t y0, int64_t x1, int64_t y1, int samples,
+                          uint64_t seed, int filter_kind, double filter_width, bool transparent, bool shadows,
+                          const AnyArray &shadow_lights, bool reflection, bool refraction, int max_depth) {
+        const CameraFrame cam = check_camera(camera);
+        TileJob job;
+        job.width = int64_t(cam.width);
+        job.height = int64_t(cam.height);
+        job.tile = check_tile(x0, y0, x1, y1, job.width, job.height);
+        job.n = check_samples(samples);
+        job.seed = seed;
+        job.filter = check_filter(filter_kind, filter_width);
+        job.transparent = transparent;
+        job.plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth);
+        const size_t P = job.tile.pixels();
+        TileOutput out;
+        out.rgba = alloc<float>(4 * P, 0.f);
+        out.normal = alloc<float>(3 * P, 0.f);
+        out.hit = alloc<bool>(P, false);
+        out.pos = alloc<double>(3 * P, 0.0);
+        out.object = alloc<int32_t>(P, -1);
+        out.material = alloc<int32_t>(P, -1);
+        {
+            nb::gil_scoped_release release;
+            rc::render_tile(*tracer_, *shader_, cam, job, threads_, packets_, out);
+        }
+        last_packet_rays_ = out.packet_rays;
+        const size_t h = size_t(job.tile.height()), w = size_t(job.tile.width());
+        return nb::make_tuple(to_numpy(out.rgba, {h, w, 4}), to_numpy(out.hit, {P}), to_numpy(out.pos, {P, 3}),
+                              to_numpy(out.normal, {P, 3}), to_numpy(out.object, {P}), to_numpy(out.material, {P}),
+                              counts_dict(out.counts),
+                              nb::make_tuple(out.seconds[0], out.seconds[1], out.seconds[2]));
     }
 
     // Single-level: the BVH's figures. Two-level: nodes, leaves, primitives summed over the
@@ -324,6 +355,27 @@ public:
     size_t last_packet_rays() const { return last_packet_rays_; }
 
 private:
+    EffectPlanC check_plan(bool shadows, const AnyArray &shadow_lights, bool reflection, bool refraction,
+                           int max_depth) const {
+        const size_t L = shader_->num_lights();
+        const bool *sl = check_array<bool>(shadow_lights, "shadow_lights", {int64_t(L)});
+        if (max_depth < 0 || max_depth > 64) fail("max_depth must be in [0, 64], got " + std::to_string(max_depth));
+        EffectPlanC plan;
+        plan.shadows = shadows;
+        plan.shadow_lights.assign(sl, sl + L);
+        plan.reflection = reflection;
+        plan.refraction = refraction;
+        plan.max_depth = max_depth;
+        return plan;
+    }
+    static nb::dict counts_dict(const RayCounts &c) {
+        nb::dict cd;
+        cd["camera"] = c.camera;
+        cd["shadow"] = c.shadow;
+        cd["reflection"] = c.reflection;
+        cd["refraction"] = c.refraction;
+        return cd;
+    }
     static size_t sum(const std::vector<size_t> &v) {
         size_t s = 0;
         for (size_t x : v) s += x;
@@ -354,6 +406,77 @@ nb::ndarray<nb::numpy, Real> py_offset(const AnyArray &p, const AnyArray &p_err,
     return to_numpy(out, {N, 3});
 }
 
+// sampling.pixel_samples in C++ (sampler.h): (px, py, rows, cols), (P*n,) each.
+nb::tuple py_pixel_samples(int64_t x0, int64_t y0, int64_t x1, int64_t y1, int samples, uint64_t seed) {
+    const PixelRect r = check_tile(x0, y0, x1, y1, std::numeric_limits<int32_t>::max(),
+                                   std::numeric_limits<int32_t>::max());
+    const int n = check_samples(samples);
+    if (double(r.pixels()) * n > double(1ll << 32)) fail("pixel_samples: more than 2^32 samples asked for");
+    const size_t N = r.pixels() * size_t(n);
+    double *px = alloc<double>(N, 0.0), *py = alloc<double>(N, 0.0);
+    int64_t *rows = alloc<int64_t>(N, 0), *cols = alloc<int64_t>(N, 0);
+    {
+        nb::gil_scoped_release release;
+        std::vector<std::pair<double, int>> order;
+        rect_samples(r, n, seed, 0, r.pixels(), px, py, order);
+        for (size_t i = 0; i < N; ++i) {
+            rows[i] = r.y0 + int64_t(i / size_t(n)) / r.width();
+            cols[i] = r.x0 + int64_t(i / size_t(n)) % r.width();
+        }
+    }
+    return nb::make_tuple(to_numpy(px, {N}), to_numpy(py, {N}), to_numpy(rows, {N}), to_numpy(cols, {N}));
+}
+
+// camera.generate_rays in C++ (camera_rays.h) for a perspective / orthographic frame: float64
+// (origins (N,3), directions (N,3), tmin (N,), tmax (N,)).
+nb::tuple py_camera_rays(const nb::dict &camera, const AnyArray &px, const AnyArray &py) {
+    const CameraFrame cam = check_camera(camera);
+    const double *x = check_array<double>(px, "px", {-1});
+    const size_t N = px.shape(0);
+    const double *y = check_array<double>(py, "py", {int64_t(N)});
+    require_finite_values(x, N, "px");
+    require_finite_values(y, N, "py");
+    double *o = alloc<double>(3 * N, 0.0), *d = alloc<double>(3 * N, 0.0);
+    double *t0 = alloc<double>(N, 0.0), *t1 = alloc<double>(N, 0.0);
+    {
+        nb::gil_scoped_release release;
+        for (size_t i = 0; i < N; ++i) {
+            const CameraRay r = camera_ray(cam, x[i], y[i]);
+            for (int k = 0; k < 3; ++k) { o[3 * i + k] = r.o[k]; d[3 * i + k] = r.d[k]; }
+            t0[i] = r.tmin;
+            t1[i] = r.tmax;
+        }
+    }
+    return nb::make_tuple(to_numpy(o, {N, 3}), to_numpy(d, {N, 3}), to_numpy(t0, {N}), to_numpy(t1, {N}));
+}
+
+// The splat of renderer._splat in C++ (film.h): the samples of the tile's extended rectangle in
+// the order of pixel_samples, values (N, 4) float64 -> the tile's (h, w, 4) float32 RGBA.
+nb::ndarray<nb::numpy, float> py_splat(const AnyArray &px, const AnyArray &py, const AnyArray &values, int64_t x0,
+                                       int64_t y0, int64_t x1, int64_t y1, int64_t width, int64_t height,
+                                       int samples, int filter_kind, double filter_width) {
+    if (width < 1 || height < 1) fail("width and height must be >= 1");
+    const PixelRect tile = check_tile(x0, y0, x1, y1, width, height);
+    const int n = check_samples(samples);
+    const FilterSpec f = check_filter(filter_kind, filter_width);
+    const PixelRect ext = extended_rect(tile, f.margin(), width, height);
+    const int64_t N = int64_t(ext.pixels()) * n;
+    const double *x = check_array<double>(px, "px (the samples of the extended tile)", {N});
+    const double *y = check_array<double>(py, "py", {N});
+    const double *v = check_array<double>(values, "values", {N, 4});
+    require_finite_values(x, size_t(N), "px");
+    require_finite_values(y, size_t(N), "py");
+    const size_t K = size_t(2 * f.margin() + 1), P = tile.pixels();
+    float *out = alloc<float>(4 * P, 0.f);
+    {
+        nb::gil_scoped_release release;
+        std::vector<double> wx(size_t(N) * K), wy(size_t(N) * K);
+        splat_weights(f, ext, tile, n, x, y, 0, ext.pixels(), wx.data(), wy.data());
+        splat_gather(f, ext, tile, n, wx.data(), wy.data(), v, 0, P, out);
+    }
+    return to_numpy(out, {size_t(tile.height()), size_t(tile.width()), 4});
+}
+
 template <typename Real>
 void bind_tracer(nb::module_ &m, const char *name) {
     nb::class_<PyTracer<Real>>(m, name)
@@ -369,6 +492,10 @@ void bind_tracer(nb::module_ &m, const char *name) {
         .def("shade", &PyTracer<Real>::shade, nb::arg("origins"), nb::arg("directions"), nb::arg("tmin"),
              nb::arg("tmax"), nb::arg("shadows"), nb::arg("shadow_lights"), nb::arg("reflection"),
              nb::arg("refraction"), nb::arg("max_depth"))
+        .def("render_tile", &PyTracer<Real>::render_tile, nb::arg("camera"), nb::arg("x0"), nb::arg("y0"),
+             nb::arg("x1"), nb::arg("y1"), nb::arg("samples"), nb::arg("seed"), nb::arg("filter_kind"),
+             nb::arg("filter_width"), nb::arg("transparent"), nb::arg("shadows"), nb::arg("shadow_lights"),
+             nb::arg("reflection"), nb::arg("refraction"), nb::arg("max_depth"))
         .def("bvh_info", &PyTracer<Real>::bvh_info)
         .def_prop_rw("threads", &PyTracer<Real>::threads, &PyTracer<Real>::set_threads)
         .def_prop_rw("packets", &PyTracer<Real>::packets, &PyTracer<Real>::set_packets)
@@ -382,6 +509,12 @@ NB_MODULE(_core, m) {
     m.def("version", []() { return "0.2.0"; });
     bind_tracer<float>(m, "Tracer32");
     bind_tracer<double>(m, "Tracer64");
+    m.def("pixel_samples", &py_pixel_samples, nb::arg("x0"), nb::arg("y0"), nb::arg("x1"), nb::arg("y1"),
+          nb::arg("samples"), nb::arg("seed"));
+    m.def("camera_rays", &py_camera_rays, nb::arg("camera"), nb::arg("px"), nb::arg("py"));
+    m.def("splat", &py_splat, nb::arg("px"), nb::arg("py"), nb::arg("values"), nb::arg("x0"), nb::arg("y0"),
+          nb::arg("x1"), nb::arg("y1"), nb::arg("width"), nb::arg("height"), nb::arg("samples"),
+          nb::arg("filter_kind"), nb::arg("filter_width"));
     m.def("offset_ray_origin32", &py_offset<float>, nb::arg("p"), nb::arg("p_err"), nb::arg("n"), nb::arg("w"),
           nb::arg("strategy"), nb::arg("fixed_epsilon"));
     m.def("offset_ray_origin64", &py_offset<double>, nb::arg("p"), nb::arg("p_err"), nb::arg("n"), nb::arg("w"),

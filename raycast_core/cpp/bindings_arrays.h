@@ -5,7 +5,9 @@
 // array; scene_array: the same for one entry of the scene dict; require_*: finite values,
 // coordinate limits of the tracer precision, index ranges, row counts; to_numpy / alloc: owned
 // output buffers handed to NumPy without a copy; check_rays / ray_at: the (N,3) (N,3) (N,) (N,)
-// ray arrays and one Ray from them; check_mask: a visibility bit mask in [0, 255].
+// ray arrays and one Ray from them; check_mask: a visibility bit mask in [0, 255];
+// check_camera / check_tile / check_samples / check_filter: the camera frame dict, a pixel
+// rectangle, a sample count and a filter of the film functions (camera_rays.h, sampler.h, film.h).
 #pragma once
 
 namespace {
@@ -155,6 +157,105 @@ Ray<Real> ray_at(const RayArrays<Real> &r, size_t i) {
 unsigned check_mask(int mask) {
     if (mask < 0 || mask > 255) fail("mask must be a visibility bit mask in [0, 255], got " + std::to_string(mask));
     return unsigned(mask);
+}
+
+template <typename T>
+void require_finite_values(const T *p, size_t n, const char *key) {
+    for (size_t i = 0; i < n; ++i)
+        if (!std::isfinite(double(p[i])))
+            fail(std::string(key) + " contains NaN or Inf (element " + std::to_string(i) + ")");
+}
+
+// A non-empty pixel rectangle [x0, x1) x [y0, y1) inside a width x height image.
+PixelRect check_tile(int64_t x0, int64_t y0, int64_t x1, int64_t y1, int64_t width, int64_t height) {
+    if (!(0 <= x0 && x0 < x1 && x1 <= width && 0 <= y0 && y0 < y1 && y1 <= height))
+        fail("tile [" + std::to_string(x0) + ", " + std::to_string(x1) + ") x [" + std::to_string(y0) + ", " +
+             std::to_string(y1) + ") must be a non-empty rectangle inside the " + std::to_string(width) + "x" +
+             std::to_string(height) + " image");
+    return {x0, y0, x1, y1};
+}
+
+int check_samples(int n) {
+    if (n < 1 || n > 65536) fail("samples must be in [1, 65536], got " + std::to_string(n));
+    return n;
+}
+
+FilterSpec check_filter(int kind, double width) {
+    if (kind != kFilterBox && kind != kFilterBlackmanHarris)
+        fail("filter_kind must be 0 (box) or 1 (blackman_harris), got " + std::to_string(kind));
+    if (!(std::isfinite(width) && width > 0 && width <= 64))
+        fail("filter_width must be finite and in (0, 64], got " + std::to_string(width));
+    FilterSpec f;
+    f.kind = kind;
+    f.width = width;
+    return f;
+}
+
+double camera_scalar(const nb::dict &cam, const char *key) {
+    if (!cam.contains(key)) fail(std::string("camera '") + key + "' is missing");
+    double v;
+    try {
+        v = nb::cast<double>(cam[key]);
+    } catch (const std::exception &) {
+        fail(std::string("camera '") + key + "' must be a number");
+    }
+    if (!std::isfinite(v)) fail(std::string("camera '") + key + "' must be finite, got " + std::to_string(v));
+    return v;
+}
+
+Vec3<double> camera_vector(const nb::dict &cam, const char *key) {
+    if (!cam.contains(key)) fail(std::string("camera '") + key + "' is missing");
+    AnyArray a;
+    try {
+        a = nb::cast<AnyArray>(cam[key]);
+    } catch (const std::exception &) {
+        fail(std::string("camera '") + key + "' is not a CPU array");
+    }
+    const double *p = check_array<double>(a, std::string("camera '") + key + "'", {3});
+    for (int k = 0; k < 3; ++k)
+        if (!std::isfinite(p[k])) fail(std::string("camera '") + key + "' contains NaN or Inf");
+    return load3<double>(p);
+}
+
+// The camera dict of backend_cpp.camera_frame: kind 0 (perspective: e, c, a, b, forward) or 1
+// (orthographic: centre, right, up, direction, ex, ey), width, height, clip_start, clip_end.
+CameraFrame check_camera(const nb::dict &cam) {
+    CameraFrame f;
+    const double kind = camera_scalar(cam, "kind");
+    if (kind != kCameraPerspective && kind != kCameraOrthographic)
+        fail("camera 'kind' must be 0 (perspective) or 1 (orthographic)");
+    f.kind = int(kind);
+    f.width = camera_scalar(cam, "width");
+    f.height = camera_scalar(cam, "height");
+    for (double v : {f.width, f.height})
+        if (!(v >= 1 && v <= double(1 << 30) && v == std::floor(v)))
+            fail("camera 'width' and 'height' must be integers in [1, 2^30]");
+    f.clip_start = camera_scalar(cam, "clip_start");
+    f.clip_end = camera_scalar(cam, "clip_end");
+    if (!(0 <= f.clip_start && f.clip_start < f.clip_end)) fail("camera clip range must satisfy 0 <= start < end");
+    if (f.kind == kCameraPerspective) {
+        f.e = camera_vector(cam, "e");
+        f.c = camera_vector(cam, "c");
+        f.a = camera_vector(cam, "a");
+        f.b = camera_vector(cam, "b");
+        f.forward = camera_vector(cam, "forward");
+        // d . forward is affine in (x, y) over the image [0, 1]^2: positive at the four corners
+        // means positive everywhere, so tmin = clip_start / cos >= 0 for every ray.
+        for (int i = 0; i < 4; ++i) {
+            const Vec3<double> d = ((f.c + double(i & 1) * f.a) + double(i >> 1) * f.b) - f.e;
+            if (!(dot(d, f.forward) > 0)) fail("camera: the image plane must lie in front of the eye along 'forward'");
+        }
+    } else {
+        f.centre = camera_vector(cam, "centre");
+        f.right = camera_vector(cam, "right");
+        f.up = camera_vector(cam, "up");
+        f.direction = camera_vector(cam, "direction");
+        f.ex = camera_scalar(cam, "ex");
+        f.ey = camera_scalar(cam, "ey");
+        if (!(f.ex > 0 && f.ey > 0)) fail("camera 'ex' and 'ey' must be > 0");
+        if (!(std::abs(length(f.direction) - 1) < 1e-9)) fail("camera 'direction' must be a unit vector");
+    }
+    return f;
 }
 
 }  // namespace

@@ -1,0 +1,64 @@
+// camera_rays.h - camera rays of the perspective and orthographic cameras, the per-ray formulas of
+// raycast_core/camera.py generate_rays (the frame vectors come from the Python camera).
+//
+// In:  a CameraFrame filled from camera.py (PerspectiveCamera.image_plane() and forward;
+// OrthographicCamera.frame() and extents()), and image positions px, py (pixels from the left /
+// top edge). Out: one ray in float64: origin, unit direction, tmin, tmax.
+//
+// With x = px / W, y = 1 - py / H:
+//   perspective:  d = normalize(((c + x a) + y b) - e), o = e, tmin = clip_start / cos,
+//                 tmax = clip_end / cos, cos = d . forward (planar clipping, as Cycles);
+//   orthographic: o = (centre + ((y - 1/2) ey) up) + ((x - 1/2) ex) right, d = direction,
+//                 tmin = clip_start, tmax = clip_end (centre already includes the shift).
+// Invariants: the same double operations in the same order as the NumPy code, so origins and
+// directions are bit-identical to it; |d| = sqrt((dx^2 + dy^2) + dz^2) as np.linalg.norm. Only
+// cos may differ by a few ulps: NumPy's d @ forward is a BLAS dot (FMA, its own summation order).
+// Panoramic cameras stay in camera.py (the renderer does not call this for them).
+#pragma once
+
+#include <cmath>
+
+#include "vec3.h"
+
+namespace rc {
+
+enum CameraKind : int { kCameraPerspective = 0, kCameraOrthographic = 1 };
+
+struct CameraFrame {
+    int kind = kCameraPerspective;
+    double width = 1, height = 1;          // image size in pixels (W, H)
+    double clip_start = 0, clip_end = 1;
+    // perspective (seed notation, world space): eye e, image-plane corner c, edges a, b
+    Vec3<double> e, c, a, b, forward;
+    // orthographic: shifted centre, unit right / up / view direction, extents ex, ey
+    Vec3<double> centre, right, up, direction;
+    double ex = 1, ey = 1;
+};
+
+struct CameraRay {
+    Vec3<double> o, d;
+    double tmin, tmax;
+};
+
+inline CameraRay camera_ray(const CameraFrame &f, double px, double py) {
+    const double x = px / f.width, y = 1.0 - py / f.height;
+    CameraRay r;
+    if (f.kind == kCameraPerspective) {
+        Vec3<double> d = ((f.c + x * f.a) + y * f.b) - f.e;
+        const double len = std::sqrt((d.x * d.x + d.y * d.y) + d.z * d.z);
+        d = {d.x / len, d.y / len, d.z / len};
+        const double cos = (d.x * f.forward.x + d.y * f.forward.y) + d.z * f.forward.z;
+        r.o = f.e;
+        r.d = d;
+        r.tmin = f.clip_start / cos;
+        r.tmax = f.clip_end / cos;
+    } else {
+        r.o = (f.centre + ((y - 0.5) * f.ey) * f.up) + ((x - 0.5) * f.ex) * f.right;
+        r.d = f.direction;
+        r.tmin = f.clip_start;
+        r.tmax = f.clip_end;
+    }
+    return r;
+}
+
+}  // namespace rc

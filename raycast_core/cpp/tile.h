@@ -1,0 +1,200 @@
+// tile.h - one render tile in one call: sample positions (sampler.h), camera rays
+// (camera_rays.h), tracing and Whitted shading (shade.h), reconstruction (film.h). The C++ path of
+// raycast_core/renderer.py for the perspective and orthographic cameras.
+//
+// In:  the tracer and its shader, a CameraFrame, a TileJob (tile rectangle, image size, samples
+// per pixel n, seed, filter, transparent film, effect plan), the worker count. Out: TileOutput, per
+// tile pixel (row-major): RGBA float32, and the pixel-centre data passes (hit, position float64,
+// face-forwarded shading normal float32, object, material); ray counts; seconds per stage.
+//
+// Stages, each a parallel_for over independent items (threads.h), so the output is the same for
+// any thread count, and each timed on its own (TileOutput.seconds):
+//   rays:  pixel-centre rays at (col + 1/2, row + 1/2); with n > 1 also the n samples of every
+//          pixel of the extended rectangle (film.h), rays in float64 rounded to the tracer
+//          precision (as the Python path's astype);
+//   trace: n = 1: the centre rays shaded (radiance and first hit, as Tracer.shade); n > 1: the
+//          centre rays intersected with mask VIS_ALL for the data passes (normal face-forwarded
+//          against the float64 direction, as renderer._face_forward) and the samples shaded;
+//   splat: n > 1: film.h; n = 1 the radiance itself. Transparent film: RGB 0 and alpha 0 where
+//          the camera ray missed, alpha 1 elsewhere; otherwise alpha 1.
+// The counts are those of the Python path: camera = the shaded rays plus, with n > 1, the centre
+// rays; shadow, reflection, refraction from the shader.
+#pragma once
+
+#include <array>
+#include <chrono>
+#include <vector>
+
+#include "camera_rays.h"
+#include "film.h"
+#include "sampler.h"
+#include "shade.h"
+#include "threads.h"
+
+namespace rc {
+
+struct TileJob {
+    PixelRect tile;
+    int64_t width = 1, height = 1;  // the image
+    int n = 1;
+    uint64_t seed = 0;
+    FilterSpec filter;
+    bool transparent = false;
+    EffectPlanC plan;
+};
+
+struct TileOutput {
+    // tile pixels: rgba 4, hit 1, pos 3, normal 3, object 1, material 1 per pixel (caller-allocated)
+    float *rgba = nullptr, *normal = nullptr;
+    bool *hit = nullptr;
+    double *pos = nullptr;
+    int32_t *object = nullptr, *material = nullptr;
+    RayCounts counts;
+    size_t packet_rays = 0;
+    std::array<double, 3> seconds{};  // rays, trace, splat
+};
+
+template <typename Real>
+struct RayBuffer {
+    std::vector<Real> o, d, tmin, tmax;
+    void resize(size_t n) { o.resize(3 * n); d.resize(3 * n); tmin.resize(n); tmax.resize(n); }
+    void store(size_t i, const CameraRay &r) {
+        for (int k = 0; k < 3; ++k) { o[3 * i + k] = Real(r.o[k]); d[3 * i + k] = Real(r.d[k]); }
+        tmin[i] = Real(r.tmin);
+        tmax[i] = Real(r.tmax);
+    }
+    Ray<Real> at(size_t i) const {
+        Ray<Real> r;
+        r.o = load3<Real>(&o[3 * i]);
+        r.d = load3<Real>(&d[3 * i]);
+        r.tmin = tmin[i];
+        r.tmax = tmax[i];
+        return r;
+    }
+};
+
+template <typename Real>
+void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const CameraFrame &cam, const TileJob &job,
+                 int threads, bool packets, TileOutput &out) {
+    using clock = std::chrono::steady_clock;
+    const PixelRect &tile = job.tile;
+    const size_t P = tile.pixels(), n = size_t(job.n);
+    const bool multi = job.n > 1;
+    const PixelRect ext = multi ? extended_rect(tile, job.filter.margin(), job.width, job.height) : tile;
+    const size_t N = multi ? ext.pixels() * n : 0;
+    auto since = [](clock::time_point t0) { return std::chrono::duration<double>(clock::now() - t0).count(); };
+
+    // --- rays ---------------------------------------------------------------------------------
+    clock::time_point t0 = clock::now();
+    RayBuffer<Real> centre, samples;
+    centre.resize(P);
+    std::vector<double> cdir(multi ? 3 * P : 0), px(N), py(N);
+    parallel_for(P, threads, [&](size_t b, size_t e, int) {
+        for (size_t p = b; p < e; ++p) {
+            const int64_t row = tile.y0 + int64_t(p) / tile.width(), col = tile.x0 + int64_t(p) % tile.width();
+            const CameraRay r = camera_ray(cam, double(col) + 0.5, double(row) + 0.5);
+            centre.store(p, r);
+            if (multi)
+                for (int k = 0; k < 3; ++k) cdir[3 * p + k] = r.d[k];
+        }
+    });
+    if (multi) {
+        samples.resize(N);
+        parallel_for(ext.pixels(), threads, [&](size_t b, size_t e, int) {  // b, e: pixels of ext
+            std::vector<std::pair<double, int>> order;
+            rect_samples(ext, job.n, job.seed, b, e, px.data(), py.data(), order);
+            for (size_t i = b * n; i < e * n; ++i) samples.store(i, camera_ray(cam, px[i], py[i]));
+        });
+    }
+    out.seconds[0] = since(t0);
+
+    // --- trace and shade ------------------------------------------------------------------------
+    t0 = clock::now();
+    std::vector<double> values(4 * N);
+    const int workers = std::max(parallel_workers(P, threads), parallel_workers(N, threads));
+    std::vector<RayCounts> counts(static_cast<size_t>(workers));
+    std::vector<size_t> np(size_t(workers), 0);
+    const EffectPlanC &plan = job.plan;
+    // The radiance of ray i of `rays` into sink(i, L, first hit).
+    auto shade_all = [&](const RayBuffer<Real> &rays, size_t count, auto &&sink) {
+        parallel_for(count, threads, [&](size_t b, size_t e, int w) {
+            RayCounts &c = counts[size_t(w)];
+            np[size_t(w)] += intersect_batch(tracer, b, e, kVisCamera, packets, [&](size_t i) { return rays.at(i); },
+                                             [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
+                FirstHit<Real> fh;
+                ++c.camera;
+                const Vec3<Real> L = shader.li_hit(ray, rec, 0, plan, c, &fh);
+                sink(i, L, fh);
+            });
+        });
+    };
+    auto pass = [&](size_t i, const FirstHit<Real> &fh, const Vec3<double> &nrm) {
+        out.hit[i] = fh.hit;
+        out.object[i] = fh.hit ? fh.object : -1;
+        out.material[i] = fh.hit ? fh.material : -1;
+        for (int k = 0; k < 3; ++k) {
+            out.pos[3 * i + k] = fh.hit ? double(fh.p[k]) : 0.0;
+            out.normal[3 * i + k] = fh.hit ? float(nrm[k]) : 0.f;
+        }
+    };
+    if (!multi) {
+        shade_all(centre, P, [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
+            const bool clear = job.transparent && !fh.hit;
+            for (int k = 0; k < 3; ++k) out.rgba[4 * i + k] = clear ? 0.f : float(L[k]);
+            out.rgba[4 * i + 3] = job.transparent ? (fh.hit ? 1.f : 0.f) : 1.f;
+            pass(i, fh, {double(fh.nsf.x), double(fh.nsf.y), double(fh.nsf.z)});
+        });
+    } else {
+        const unsigned all = kVisCamera | kVisShadow | kVisReflection | kVisTransmission;
+        parallel_for(P, threads, [&](size_t b, size_t e, int w) {
+            np[size_t(w)] += intersect_batch(tracer, b, e, all, packets, [&](size_t i) { return centre.at(i); },
+                                             [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
+                FirstHit<Real> fh;
+                SurfaceHit<Real> h;
+                if (rec.prim >= 0) {
+                    h = tracer.surface(ray, rec);
+                    fh.hit = h.finite();  // an overflowed record is a miss, as in Tracer.intersect
+                }
+                Vec3<double> nrm;
+                if (fh.hit) {
+                    fh.p = h.p;
+                    fh.object = h.object;
+                    fh.material = h.material;
+                    // renderer._face_forward: the float64 direction against ng, ns against ng in Real
+                    const Vec3<double> d{cdir[3 * i], cdir[3 * i + 1], cdir[3 * i + 2]};
+                    const Vec3<double> ng{double(h.ng.x), double(h.ng.y), double(h.ng.z)};
+                    const double sigma = ((d.x * ng.x + d.y * ng.y) + d.z * ng.z) < 0 ? 1.0 : -1.0;
+                    const double same = ((h.ns.x * h.ng.x + h.ns.y * h.ng.y) + h.ns.z * h.ng.z) >= 0 ? 1.0 : -1.0;
+                    const double s = sigma * same;
+                    nrm = {double(h.ns.x) * s, double(h.ns.y) * s, double(h.ns.z) * s};
+                }
+                pass(i, fh, nrm);
+            });
+        });
+        counts[0].camera += P;
+        shade_all(samples, N, [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
+            const bool clear = job.transparent && !fh.hit;
+            for (int k = 0; k < 3; ++k) values[4 * i + k] = clear ? 0.0 : double(float(L[k]));
+            values[4 * i + 3] = job.transparent ? (fh.hit ? 1.0 : 0.0) : 1.0;
+        });
+    }
+    for (const RayCounts &c : counts) out.counts += c;
+    for (size_t v : np) out.packet_rays += v;
+    out.seconds[1] = since(t0);
+
+    // --- splat ----------------------------------------------------------------------------------
+    t0 = clock::now();
+    if (multi) {
+        const size_t K = size_t(2 * job.filter.margin() + 1);
+        std::vector<double> wx(N * K), wy(N * K);
+        parallel_for(ext.pixels(), threads, [&](size_t b, size_t e, int) {  // pixels of ext
+            splat_weights(job.filter, ext, tile, job.n, px.data(), py.data(), b, e, wx.data(), wy.data());
+        });
+        parallel_for(P, threads, [&](size_t b, size_t e, int) {  // pixels of the tile
+            splat_gather(job.filter, ext, tile, job.n, wx.data(), wy.data(), values.data(), b, e, out.rgba);
+        });
+    }
+    out.seconds[2] = since(t0);
+}
+
+}  // namespace rc
