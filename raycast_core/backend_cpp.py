@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from typing import NamedTuple
+
 from . import _core
+from .camera import OrthographicCamera, PerspectiveCamera
 from .hits import Hits, ShadeResult
 from .scene import VIS_ALL, VIS_SHADOW, Scene
 from .settings import RenderSettings, TRIANGLE_TESTS, SPHERE_TESTS, OFFSETS
@@ -59,6 +62,37 @@ def scene_arrays(scene: Scene) -> dict:
         "light_samples": c(l.samples, np.int32),
         "world_color": c(scene.world_color, np.float64),
     }
+
+
+def camera_frame(camera) -> dict | None:
+    """The frame vectors of a perspective or orthographic camera for ``_core`` (camera_rays.h);
+    None for any other camera (panoramic ones keep camera.generate_rays)."""
+    common = {"width": int(camera.width), "height": int(camera.height),
+              "clip_start": float(camera.clip_start), "clip_end": float(camera.clip_end)}
+    if type(camera) is PerspectiveCamera:
+        e, c, a, b = camera.image_plane()
+        return dict(common, kind=0, e=e, c=c, a=a, b=b, forward=np.ascontiguousarray(camera.forward))
+    if type(camera) is OrthographicCamera:
+        centre, right, up, direction = (np.ascontiguousarray(v, np.float64) for v in camera.frame())
+        ex, ey = camera.extents()
+        return dict(common, kind=1, centre=centre, right=right, up=up, direction=direction,
+                    ex=float(ex), ey=float(ey))
+    return None
+
+
+class TileResult(NamedTuple):
+    """``CppTracer.render_tile``: the tile's filtered RGBA and the pixel-centre data passes."""
+    rgba: np.ndarray        # (h, w, 4) float32
+    hit: np.ndarray         # (h*w,) bool, pixel-centre ray
+    position: np.ndarray    # (h*w, 3) float64
+    normal: np.ndarray      # (h*w, 3) float32, face-forwarded shading normal (0 on a miss)
+    object_id: np.ndarray   # (h*w,) int32, -1 on a miss
+    material: np.ndarray    # (h*w,) int32, -1 on a miss
+    counts: dict            # rays traced per kind
+    seconds: dict           # camera_rays, trace_shade, reconstruct (each stage timed in C++)
+
+
+_FILTER = {"box": 0, "blackman_harris": 1}
 
 
 class CppTracer:
@@ -189,3 +223,21 @@ class CppTracer:
             o, d, t0, t1, bool(plan.shadows), sl, bool(plan.reflection), bool(plan.refraction), int(md))
         return ShadeResult(radiance=rad, hit=hit, t=t, position=pos, normal=nrm, object_id=obj, material=mat,
                            counts={k: int(v) for k, v in counts.items()})
+
+    def render_tile(self, frame: dict, rect, plan, settings: RenderSettings) -> TileResult:
+        """One tile of ``render()`` in C++ (cpp/tile.h): pixel-centre rays (the data passes, and
+        the radiance at 1 spp), the stratified samples of the tile and of its filter margin, their
+        shading and the filter splat; the same values as renderer._supersample_tile (docs/core-api.md).
+        ``frame``: ``camera_frame(camera)``; ``rect``: (x0, y0, x1, y1)."""
+        x0, y0, x1, y1 = (int(v) for v in rect)
+        L = len(self.scene.lights)
+        sl = np.ascontiguousarray(np.asarray(plan.shadow_lights, dtype=bool).reshape(-1))
+        if sl.shape != (L,):
+            raise ValueError(f"plan.shadow_lights must have shape ({L},) (one per light), got {sl.shape}")
+        rgba, hit, pos, nrm, obj, mat, counts, sec = self._core.render_tile(
+            frame, x0, y0, x1, y1, int(plan.samples), int(settings.seed) % (1 << 64),
+            _FILTER[settings.pixel_filter], float(settings.filter_width), bool(settings.transparent_film),
+            bool(plan.shadows), sl, bool(plan.reflection), bool(plan.refraction), int(plan.max_depth))
+        return TileResult(rgba, hit, pos, nrm, obj, mat, {k: int(v) for k, v in counts.items()},
+                          dict(zip(("camera_rays", "trace_shade", "reconstruct"), sec)))
+

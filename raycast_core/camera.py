@@ -207,12 +207,17 @@ class OrthographicCamera(_CameraBase):
         return _fit_extents(self.sensor_fit, self.width, self.height, self.pixel_aspect,
                             self.ortho_scale)
 
-    def generate_rays(self, px, py) -> CameraRays:
-        x, y = self._xy(px, py, self.width, self.height)
+    def frame(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """World space: image centre (shift included), unit right, up and view direction."""
         rot, centre = _rigid(self.world_from_camera)
-        ex, ey = self.extents()
         right, up, direction = rot[:, 0], rot[:, 1], -rot[:, 2]
         centre = centre + self.shift_x * self.ortho_scale * right + self.shift_y * self.ortho_scale * up
+        return centre, right, up, direction
+
+    def generate_rays(self, px, py) -> CameraRays:
+        x, y = self._xy(px, py, self.width, self.height)
+        ex, ey = self.extents()
+        centre, right, up, direction = self.frame()
         origins = (centre[None, :] + ((y - 0.5) * ey)[:, None] * up[None, :]
                    + ((x - 0.5) * ex)[:, None] * right[None, :])
         d = np.broadcast_to(direction, origins.shape).copy()

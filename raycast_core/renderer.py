@@ -12,6 +12,13 @@ stratified samples (``sampling.py``) and the radiance is reconstructed with the 
 Blackman–Harris filter; a tile then also traces the samples of the pixels around it that fall in
 its filter support, so tiles are independent and the picture does not depend on the tile size.
 The data passes (depth, normal, indices) always come from the pixel-centre ray.
+
+Backend "cpp" with a perspective or orthographic camera renders each tile in one C++ call
+(``CppTracer.render_tile``, cpp/tile.h): the same samples, rays, shading and splat as the NumPy
+code here, which stays the reference (the reference backend, panoramic cameras, and
+``render(..., _cpp_film=False)``, kept so tests and benchmarks can compare the two). Stage times
+keep their meaning: ``camera_rays`` (sample positions and camera rays), ``trace_shade``,
+``reconstruct`` (the filter splat); on the C++ path each is timed inside the C++ call.
 """
 from __future__ import annotations
 
@@ -116,11 +123,13 @@ def _face_forward(normal: np.ndarray, directions: np.ndarray, geom: np.ndarray) 
 
 
 def render(scene: Scene, camera, settings: RenderSettings | None = None, on_tile=None,
-           should_cancel=None, reuse=None) -> RenderResult:
+           should_cancel=None, reuse=None, *, _cpp_film: bool = True) -> RenderResult:
     """``reuse`` (C++ backend; ignored by the reference backend): ``True`` builds a two-level
     tracer, a previous ``result.tracer`` builds one that shares the bottom-level BVHs of objects
     whose geometry is unchanged (docs/core-api.md). Either way ``result.tracer`` is the tracer
-    used, to pass to the next render; without ``reuse`` it stays None (single-level BVH)."""
+    used, to pass to the next render; without ``reuse`` it stays None (single-level BVH).
+    ``_cpp_film=False`` (private, for tests and benchmarks): the C++ backend takes the NumPy
+    sample, camera-ray and splat path instead of ``CppTracer.render_tile``."""
     settings = settings or RenderSettings()
     W, H = int(camera.width), int(camera.height)
     check_resolution(W, H)
@@ -154,37 +163,28 @@ def render(scene: Scene, camera, settings: RenderSettings | None = None, on_tile
     material_index = np.full((H, W), -1, np.int32)
     result = RenderResult(combined, depth, normal, object_index, object_id, material_index,
                           stats, plan, tracer=tracer if reuse is not None else None)
-    transparent = settings.transparent_film
-    n = plan.samples
     radius = filter_radius(settings.pixel_filter, settings.filter_width)
     margin = max(0, int(math.ceil(radius - 0.5)))
     tiles = list(_tiles(W, H, settings.tile_size))
+    frame = None
+    if settings.backend == "cpp" and _cpp_film:
+        from .backend_cpp import camera_frame
+        frame = camera_frame(camera)          # None for panoramic cameras: the NumPy path
     for k, (x0, y0, x1, y1) in enumerate(tiles):
         if should_cancel is not None and should_cancel():
             result.cancelled = True
             break
         h, w = y1 - y0, x1 - x0
-        # --- pixel-centre rays: data passes (and the radiance when n == 1) -----------------
-        t0 = time.perf_counter()
-        jj, ii = np.mgrid[y0:y1, x0:x1]
-        rays = camera.generate_rays(ii.ravel() + 0.5, jj.ravel() + 0.5)
-        stats.times["camera_rays"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        if n == 1:
-            sr = tracer.shade(rays.origins, rays.directions, rays.tmin, rays.tmax, plan)
-            _add_counts(stats, sr.counts)
-            hit, pos, nrm, obj, mat = sr.hit, sr.position, sr.normal, sr.object_id, sr.material
-            rgb = np.asarray(sr.radiance, np.float32).copy()
-            if transparent:
-                rgb[~hit] = 0.0
-            alpha = hit.astype(np.float32) if transparent else np.ones(len(hit), np.float32)
+        if frame is not None:                 # one C++ call: rays, shading, splat (cpp/tile.h)
+            tr = tracer.render_tile(frame, (x0, y0, x1, y1), plan, settings)
+            for stage, sec in tr.seconds.items():
+                stats.times[stage] += sec
+            _add_counts(stats, tr.counts)
+            hit, pos, nrm, obj, mat = tr.hit, tr.position, tr.normal, tr.object_id, tr.material
+            tile_rgba = tr.rgba
         else:
-            hits = tracer.intersect(rays.origins, rays.directions, rays.tmin, rays.tmax)
-            stats.counts["camera"] += len(rays.origins)
-            hit, pos, obj, mat = hits.hit, hits.position, hits.object_id, hits.material
-            nrm = _face_forward(hits.shading_normal, rays.directions, hits.geom_normal)
-            nrm = np.where(hit[:, None], nrm, 0.0)
-        stats.times["trace_shade"] += time.perf_counter() - t0
+            hit, pos, nrm, obj, mat, tile_rgba = _numpy_tile(scene, camera, tracer, plan, settings, stats,
+                                                             (x0, y0, x1, y1), margin, W, H)
         sl = (slice(y0, y1), slice(x0, x1))
         depth[sl] = np.where(hit, camera.depth(pos), BACKGROUND_DEPTH).reshape(h, w)
         normal[sl] = np.asarray(nrm, np.float32).reshape(h, w, 3)
@@ -192,15 +192,43 @@ def render(scene: Scene, camera, settings: RenderSettings | None = None, on_tile
         material_index[sl] = np.where(hit, mat, -1).reshape(h, w)
         pass_index = scene.object_pass_index[np.clip(obj, 0, None)] if len(scene.object_pass_index) else 0
         object_index[sl] = np.where(hit, pass_index, 0).reshape(h, w)
-        if n == 1:
-            combined[sl] = np.concatenate([rgb, alpha[:, None]], 1).reshape(h, w, 4)
-        else:
-            combined[sl] = _supersample_tile(scene, camera, tracer, plan, settings, stats,
-                                             (x0, y0, x1, y1), margin, W, H)
+        combined[sl] = tile_rgba
         if on_tile is not None:
             on_tile((k + 1) / len(tiles), (x0, y0, x1, y1), result)
     stats.times["total"] = time.perf_counter() - t_start
     return result
+
+
+def _numpy_tile(scene, camera, tracer, plan, settings, stats, rect, margin, W, H):
+    """One tile on the NumPy path: (hit, position, normal, object, material) of the pixel-centre
+    rays, flat, and the tile's (h, w, 4) float32 RGBA."""
+    x0, y0, x1, y1 = rect
+    h, w = y1 - y0, x1 - x0
+    transparent = settings.transparent_film
+    # --- pixel-centre rays: data passes (and the radiance when n == 1) -----------------
+    t0 = time.perf_counter()
+    jj, ii = np.mgrid[y0:y1, x0:x1]
+    rays = camera.generate_rays(ii.ravel() + 0.5, jj.ravel() + 0.5)
+    stats.times["camera_rays"] += time.perf_counter() - t0
+    t0 = time.perf_counter()
+    if plan.samples == 1:
+        sr = tracer.shade(rays.origins, rays.directions, rays.tmin, rays.tmax, plan)
+        _add_counts(stats, sr.counts)
+        hit, pos, nrm, obj, mat = sr.hit, sr.position, sr.normal, sr.object_id, sr.material
+        rgb = np.asarray(sr.radiance, np.float32).copy()
+        if transparent:
+            rgb[~hit] = 0.0
+        alpha = hit.astype(np.float32) if transparent else np.ones(len(hit), np.float32)
+        stats.times["trace_shade"] += time.perf_counter() - t0
+        return hit, pos, nrm, obj, mat, np.concatenate([rgb, alpha[:, None]], 1).reshape(h, w, 4)
+    hits = tracer.intersect(rays.origins, rays.directions, rays.tmin, rays.tmax)
+    stats.counts["camera"] += len(rays.origins)
+    hit, pos, obj, mat = hits.hit, hits.position, hits.object_id, hits.material
+    nrm = _face_forward(hits.shading_normal, rays.directions, hits.geom_normal)
+    nrm = np.where(hit[:, None], nrm, 0.0)
+    stats.times["trace_shade"] += time.perf_counter() - t0
+    rgba = _supersample_tile(scene, camera, tracer, plan, settings, stats, rect, margin, W, H)
+    return hit, pos, nrm, obj, mat, rgba
 
 
 def _supersample_tile(scene, camera, tracer, plan, settings, stats, rect, margin, W, H):
@@ -224,13 +252,21 @@ def _supersample_tile(scene, camera, tracer, plan, settings, stats, rect, margin
     else:
         alpha = np.ones(len(rgb))
     values = np.concatenate([rgb, alpha[:, None]], 1)
+    out = _splat(px, py, rows, cols, values, rect, margin, settings.pixel_filter, settings.filter_width)
+    stats.times["reconstruct"] += time.perf_counter() - t0
+    return out
+
+
+def _splat(px, py, rows, cols, values, rect, margin, kind, width):
+    """(h, w, 4) float32: the samples (positions px, py of pixels rows, cols; values (N, 4)
+    float64) filtered into the tile rect = (x0, y0, x1, y1) (the NumPy twin of cpp/film.h)."""
+    x0, y0, x1, y1 = rect
     h, w = y1 - y0, x1 - x0
     acc = np.zeros((h * w, 4))
     wsum = np.zeros(h * w)
     # The filter is separable: one weight per sample and column (row) offset, zero for targets
     # outside the tile; a sample's weight for pixel (i+di, j+dj) is wx[di] * wy[dj].
     offsets = range(-margin, margin + 1)
-    kind, width = settings.pixel_filter, settings.filter_width
     wx = {di: filter_weight_1d(kind, width, px - (cols + di + 0.5))
           * ((cols + di >= x0) & (cols + di < x1)) for di in offsets}
     wy = {dj: filter_weight_1d(kind, width, py - (rows + dj + 0.5))
@@ -247,5 +283,4 @@ def _supersample_tile(scene, camera, tracer, plan, settings, stats, rect, margin
             for c in range(4):
                 acc[:, c] += np.bincount(target, weights=wgt * values[sel, c], minlength=h * w)
     out = acc / np.maximum(wsum, 1e-300)[:, None]
-    stats.times["reconstruct"] += time.perf_counter() - t0
     return out.reshape(h, w, 4).astype(np.float32)
