@@ -3,7 +3,7 @@
 //
 // In:  the samples of the extended rectangle ext = the tile grown by `margin` pixels and clipped
 // to the image, n per pixel in PixelRect order (sampler.h); their positions px, py and values
-// (R, G, B, A) in float64. Out: the tile's RGBA, float32, row-major.
+// (R, G, B, A), float32 or float64, summed in float64. Out: the tile's RGBA, float32, row-major.
 //
 // Filter (separable, d = offset in pixels from a pixel centre, per axis):
 //   box: w(d) = 1 if -1/2 <= d < 1/2 else 0 (half-open: each sample belongs to one pixel), radius 1/2;
@@ -70,9 +70,11 @@ inline void splat_weights(const FilterSpec &f, const PixelRect &ext, const Pixel
     }
 }
 
-// RGBA of the tile pixels [q0, q1) (PixelRect order) into out (4 floats per pixel).
-inline void splat_gather(const FilterSpec &f, const PixelRect &ext, const PixelRect &tile, int n, const double *wx,
-                         const double *wy, const double *values, size_t q0, size_t q1, float *out) {
+// RGBA of the tile pixels [q0, q1) (PixelRect order) into out (4 floats per pixel); values (4 per
+// sample, float or double) are widened to double.
+template <typename T>
+void splat_gather(const FilterSpec &f, const PixelRect &ext, const PixelRect &tile, int n, const double *wx,
+                  const double *wy, const T *values, size_t q0, size_t q1, float *out) {
     const int m = f.margin(), K = 2 * m + 1;
     for (size_t q = q0; q < q1; ++q) {
         const int64_t tr = tile.y0 + int64_t(q) / tile.width(), tc = tile.x0 + int64_t(q) % tile.width();
@@ -91,7 +93,7 @@ inline void splat_gather(const FilterSpec &f, const PixelRect &ext, const PixelR
                     const double w = wy[i * K + size_t(dj + m)] * wx[i * K + size_t(di + m)];
                     const bool use = w != 0;
                     pw += w;
-                    for (int c = 0; c < 4; ++c) part[c] += use ? w * values[4 * i + size_t(c)] : 0.0;
+                    for (int c = 0; c < 4; ++c) part[c] += use ? w * double(values[4 * i + size_t(c)]) : 0.0;
                 }
                 wsum += pw;
                 for (int c = 0; c < 4; ++c) acc[c] += part[c];

@@ -110,7 +110,7 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
 
     // --- trace and shade ------------------------------------------------------------------------
     t0 = clock::now();
-    std::vector<double> values(4 * N);
+    std::vector<float> values(4 * N);  // float32 radiance, as Tracer.shade returns it, and alpha
     const int workers = std::max(parallel_workers(P, threads), parallel_workers(N, threads));
     std::vector<RayCounts> counts(static_cast<size_t>(workers));
     std::vector<size_t> np(size_t(workers), 0);
@@ -174,8 +174,11 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
         counts[0].camera += P;
         shade_all(samples, N, [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
             const bool clear = job.transparent && !fh.hit;
-            for (int k = 0; k < 3; ++k) values[4 * i + k] = clear ? 0.0 : double(float(L[k]));
-            values[4 * i + 3] = job.transparent ? (fh.hit ? 1.0 : 0.0) : 1.0;
+            // Stored as float, widened in the splat: GCC 12.2's SLP vectorizer drops the rounding of
+            // double(float(x)) for two of three lanes here (reproduced outside this code), so the
+            // float32 rounding must not be a round trip within one expression.
+            for (int k = 0; k < 3; ++k) values[4 * i + k] = clear ? 0.f : float(L[k]);
+            values[4 * i + 3] = job.transparent ? (fh.hit ? 1.f : 0.f) : 1.f;
         });
     }
     for (const RayCounts &c : counts) out.counts += c;
