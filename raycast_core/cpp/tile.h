@@ -7,14 +7,15 @@
 // tile pixel (row-major): RGBA float32, and the pixel-centre data passes (hit, position float64,
 // face-forwarded shading normal float32, object, material); ray counts; seconds per stage.
 //
-// Stages, each a parallel_for over independent items (threads.h), so the output is the same for
-// any thread count, and each timed on its own (TileOutput.seconds):
-//   rays:  pixel-centre rays at (col + 1/2, row + 1/2); with n > 1 also the n samples of every
-//          pixel of the extended rectangle (film.h), rays in float64 rounded to the tracer
-//          precision (as the Python path's astype);
-//   trace: n = 1: the centre rays shaded (radiance and first hit, as Tracer.shade); n > 1: the
-//          centre rays intersected with mask VIS_ALL for the data passes (normal face-forwarded
-//          against the float64 direction, as renderer._face_forward) and the samples shaded;
+// Stages, each timed on its own (TileOutput.seconds); each is one parallel_for over independent
+// items (threads.h; splat: two), so the output is the same for any thread count:
+//   rays:  one pass over the pixels of the extended rectangle (film.h): the pixel-centre ray at
+//          (col + 1/2, row + 1/2) of those inside the tile; with n > 1 the n samples of every
+//          pixel; rays in float64, rounded to the tracer precision (as the Python path's astype);
+//   trace: items [0, P) the centre rays, [P, P + N) the samples. n = 1: the centre rays shaded
+//          (radiance and first hit, as Tracer.shade); n > 1: the centre rays intersected with
+//          mask VIS_ALL for the data passes (normal face-forwarded against the float64
+//          direction, as renderer._face_forward) and the samples shaded (radiance kept as float32);
 //   splat: n > 1: film.h; n = 1 the radiance itself. Transparent film: RGB 0 and alpha 0 where
 //          the camera ray missed, alpha 1 elsewhere; otherwise alpha 1.
 // The counts are those of the Python path: camera = the shaded rays plus, with n > 1, the centre
@@ -84,50 +85,37 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
     const size_t N = multi ? ext.pixels() * n : 0;
     auto since = [](clock::time_point t0) { return std::chrono::duration<double>(clock::now() - t0).count(); };
 
-    // --- rays ---------------------------------------------------------------------------------
+    // --- rays: one pass over the pixels of ext (centre rays for those inside the tile) --------------
     clock::time_point t0 = clock::now();
     RayBuffer<Real> centre, samples;
     centre.resize(P);
+    samples.resize(N);
     std::vector<double> cdir(multi ? 3 * P : 0), px(N), py(N);
-    parallel_for(P, threads, [&](size_t b, size_t e, int) {
+    parallel_for(ext.pixels(), threads, [&](size_t b, size_t e, int) {
+        std::vector<std::pair<double, int>> order;
         for (size_t p = b; p < e; ++p) {
-            const int64_t row = tile.y0 + int64_t(p) / tile.width(), col = tile.x0 + int64_t(p) % tile.width();
-            const CameraRay r = camera_ray(cam, double(col) + 0.5, double(row) + 0.5);
-            centre.store(p, r);
-            if (multi)
-                for (int k = 0; k < 3; ++k) cdir[3 * p + k] = r.d[k];
+            const int64_t row = ext.y0 + int64_t(p) / ext.width(), col = ext.x0 + int64_t(p) % ext.width();
+            if (row >= tile.y0 && row < tile.y1 && col >= tile.x0 && col < tile.x1) {
+                const size_t q = size_t((row - tile.y0) * tile.width() + (col - tile.x0));
+                const CameraRay r = camera_ray(cam, double(col) + 0.5, double(row) + 0.5);
+                centre.store(q, r);
+                if (multi)
+                    for (int k = 0; k < 3; ++k) cdir[3 * q + k] = r.d[k];
+            }
+            if (!multi) continue;
+            rect_samples(ext, job.n, job.seed, p, p + 1, px.data(), py.data(), order);
+            for (size_t i = p * n; i < (p + 1) * n; ++i) samples.store(i, camera_ray(cam, px[i], py[i]));
         }
     });
-    if (multi) {
-        samples.resize(N);
-        parallel_for(ext.pixels(), threads, [&](size_t b, size_t e, int) {  // b, e: pixels of ext
-            std::vector<std::pair<double, int>> order;
-            rect_samples(ext, job.n, job.seed, b, e, px.data(), py.data(), order);
-            for (size_t i = b * n; i < e * n; ++i) samples.store(i, camera_ray(cam, px[i], py[i]));
-        });
-    }
     out.seconds[0] = since(t0);
 
-    // --- trace and shade ------------------------------------------------------------------------
+    // --- trace and shade: items [0, P) the centre rays, [P, P + N) the samples --------------------
     t0 = clock::now();
     std::vector<float> values(4 * N);  // float32 radiance, as Tracer.shade returns it, and alpha
-    const int workers = std::max(parallel_workers(P, threads), parallel_workers(N, threads));
-    std::vector<RayCounts> counts(static_cast<size_t>(workers));
-    std::vector<size_t> np(size_t(workers), 0);
+    std::vector<RayCounts> counts(static_cast<size_t>(parallel_workers(P + N, threads)));
+    std::vector<size_t> np(counts.size(), 0);
     const EffectPlanC &plan = job.plan;
-    // The radiance of ray i of `rays` into sink(i, L, first hit).
-    auto shade_all = [&](const RayBuffer<Real> &rays, size_t count, auto &&sink) {
-        parallel_for(count, threads, [&](size_t b, size_t e, int w) {
-            RayCounts &c = counts[size_t(w)];
-            np[size_t(w)] += intersect_batch(tracer, b, e, kVisCamera, packets, [&](size_t i) { return rays.at(i); },
-                                             [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
-                FirstHit<Real> fh;
-                ++c.camera;
-                const Vec3<Real> L = shader.li_hit(ray, rec, 0, plan, c, &fh);
-                sink(i, L, fh);
-            });
-        });
-    };
+    const unsigned all = kVisCamera | kVisShadow | kVisReflection | kVisTransmission;
     auto pass = [&](size_t i, const FirstHit<Real> &fh, const Vec3<double> &nrm) {
         out.hit[i] = fh.hit;
         out.object[i] = fh.hit ? fh.object : -1;
@@ -137,50 +125,65 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
             out.normal[3 * i + k] = fh.hit ? float(nrm[k]) : 0.f;
         }
     };
-    if (!multi) {
-        shade_all(centre, P, [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
-            const bool clear = job.transparent && !fh.hit;
-            for (int k = 0; k < 3; ++k) out.rgba[4 * i + k] = clear ? 0.f : float(L[k]);
-            out.rgba[4 * i + 3] = job.transparent ? (fh.hit ? 1.f : 0.f) : 1.f;
-            pass(i, fh, {double(fh.nsf.x), double(fh.nsf.y), double(fh.nsf.z)});
+    // Shades rays [b, e) of `rays`: sink(i, radiance, first hit).
+    auto shade = [&](const RayBuffer<Real> &rays, size_t b, size_t e, int w, auto &&sink) {
+        RayCounts &c = counts[size_t(w)];
+        np[size_t(w)] += intersect_batch(tracer, b, e, kVisCamera, packets, [&](size_t i) { return rays.at(i); },
+                                         [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
+            FirstHit<Real> fh;
+            ++c.camera;
+            const Vec3<Real> L = shader.li_hit(ray, rec, 0, plan, c, &fh);
+            sink(i, L, fh);
         });
-    } else {
-        const unsigned all = kVisCamera | kVisShadow | kVisReflection | kVisTransmission;
-        parallel_for(P, threads, [&](size_t b, size_t e, int w) {
-            np[size_t(w)] += intersect_batch(tracer, b, e, all, packets, [&](size_t i) { return centre.at(i); },
-                                             [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
-                FirstHit<Real> fh;
-                SurfaceHit<Real> h;
-                if (rec.prim >= 0) {
-                    h = tracer.surface(ray, rec);
-                    fh.hit = h.finite();  // an overflowed record is a miss, as in Tracer.intersect
-                }
-                Vec3<double> nrm;
-                if (fh.hit) {
-                    fh.p = h.p;
-                    fh.object = h.object;
-                    fh.material = h.material;
-                    // renderer._face_forward: the float64 direction against ng, ns against ng in Real
-                    const Vec3<double> d{cdir[3 * i], cdir[3 * i + 1], cdir[3 * i + 2]};
-                    const Vec3<double> ng{double(h.ng.x), double(h.ng.y), double(h.ng.z)};
-                    const double sigma = ((d.x * ng.x + d.y * ng.y) + d.z * ng.z) < 0 ? 1.0 : -1.0;
-                    const double same = ((h.ns.x * h.ng.x + h.ns.y * h.ng.y) + h.ns.z * h.ng.z) >= 0 ? 1.0 : -1.0;
-                    const double s = sigma * same;
-                    nrm = {double(h.ns.x) * s, double(h.ns.y) * s, double(h.ns.z) * s};
-                }
-                pass(i, fh, nrm);
+    };
+    // n > 1: the centre rays [b, e) intersected (mask VIS_ALL) for the data passes only.
+    auto data_passes = [&](size_t b, size_t e, int w) {
+        counts[size_t(w)].camera += e - b;
+        np[size_t(w)] += intersect_batch(tracer, b, e, all, packets, [&](size_t i) { return centre.at(i); },
+                                         [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
+            FirstHit<Real> fh;
+            SurfaceHit<Real> h;
+            if (rec.prim >= 0) {
+                h = tracer.surface(ray, rec);
+                fh.hit = h.finite();  // an overflowed record is a miss, as in Tracer.intersect
+            }
+            Vec3<double> nrm;
+            if (fh.hit) {
+                fh.p = h.p;
+                fh.object = h.object;
+                fh.material = h.material;
+                // renderer._face_forward: the float64 direction against ng, ns against ng in Real
+                const Vec3<double> d{cdir[3 * i], cdir[3 * i + 1], cdir[3 * i + 2]};
+                const Vec3<double> ng{double(h.ng.x), double(h.ng.y), double(h.ng.z)};
+                const double sigma = ((d.x * ng.x + d.y * ng.y) + d.z * ng.z) < 0 ? 1.0 : -1.0;
+                const double same = ((h.ns.x * h.ng.x + h.ns.y * h.ng.y) + h.ns.z * h.ng.z) >= 0 ? 1.0 : -1.0;
+                const double s = sigma * same;
+                nrm = {double(h.ns.x) * s, double(h.ns.y) * s, double(h.ns.z) * s};
+            }
+            pass(i, fh, nrm);
+        });
+    };
+    parallel_for(P + N, threads, [&](size_t b, size_t e, int w) {
+        if (b < P && !multi) {
+            shade(centre, b, std::min(e, P), w, [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
+                const bool clear = job.transparent && !fh.hit;
+                for (int k = 0; k < 3; ++k) out.rgba[4 * i + k] = clear ? 0.f : float(L[k]);
+                out.rgba[4 * i + 3] = job.transparent ? (fh.hit ? 1.f : 0.f) : 1.f;
+                pass(i, fh, {double(fh.nsf.x), double(fh.nsf.y), double(fh.nsf.z)});
             });
-        });
-        counts[0].camera += P;
-        shade_all(samples, N, [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
+        } else if (b < P) {
+            data_passes(b, std::min(e, P), w);
+        }
+        if (e <= P) return;
+        // The sample values are stored as float and widened in the splat: GCC 12.2's SLP
+        // vectorizer drops the rounding of double(float(x)) for two of three lanes (reproduced
+        // outside this code), so the float32 rounding must not be a round trip in one expression.
+        shade(samples, std::max(b, P) - P, e - P, w, [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
             const bool clear = job.transparent && !fh.hit;
-            // Stored as float, widened in the splat: GCC 12.2's SLP vectorizer drops the rounding of
-            // double(float(x)) for two of three lanes here (reproduced outside this code), so the
-            // float32 rounding must not be a round trip within one expression.
             for (int k = 0; k < 3; ++k) values[4 * i + k] = clear ? 0.f : float(L[k]);
             values[4 * i + 3] = job.transparent ? (fh.hit ? 1.f : 0.f) : 1.f;
         });
-    }
+    });
     for (const RayCounts &c : counts) out.counts += c;
     for (size_t v : np) out.packet_rays += v;
     out.seconds[1] = since(t0);
