@@ -29,3 +29,15 @@ def test_presets_are_render_settings():
     for p in PRESETS.values():
         assert isinstance(p.settings, RenderSettings)
         assert p.measured_ms > 0 and p.description
+
+
+def test_render_pipeline_runs_tiny(tmp_path):
+    # Both paths render the tiny Whitted scene; the table has a before and an after row per case
+    # and the script's own check found the two pictures identical.
+    env = dict(os.environ, RAYCAST_BENCH_OUT=str(tmp_path))
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "benchmarks", "render_pipeline.py"), "--tiny"],
+                       capture_output=True, text=True, timeout=300, cwd=ROOT, env=env)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-4000:]
+    table = (tmp_path / "render_pipeline.md").read_text()
+    rows = [line for line in table.splitlines() if line.startswith("| 40x30")]
+    assert len(rows) == 4 and all(line.rstrip().endswith("| True |") for line in rows)
