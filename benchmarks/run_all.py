@@ -22,6 +22,7 @@ SUITE = {
     "scaling": {"quick": ["--repeats", "2"], "full": ["--repeats", "5"]},
     "accuracy_time": {"quick": ["--ref-spp", "256", "--repeats", "5"], "full": ["--repeats", "5"]},
     "vs_renderers": {"quick": [], "full": ["--ref-spp", "1024"]},
+    "render_pipeline": {"quick": [], "full": []},
 }
 
 

@@ -7,7 +7,8 @@ offsets) cost no measurable time over the fast ones while the fast ones fail the
 (Moeller-Trumbore leaks through mesh seams, the fixed offset self-hits far from the origin), so
 every preset keeps them; float64 costs time without lowering the image error at these sample
 counts (nor, since the rendering space, far from the origin), so only the reference preset uses it.
-Times re-measured 2026-12-13 after the coherent-packet work (min of 5, 3 for reference). Samples per pixel are what buys image error; the
+Times re-measured 2026-12-13 after the C++ tile path (samples, camera rays and splat in C++; the
+pictures are bit-identical to before, so the errors stand; min of 5, 3 for reference). Samples per pixel are what buys image error; the
 max depth only matters up to 4 bounces on the bundled scenes (0: 1.0e-1, 2: 3.7e-2, 4 and 8: 3.49e-2).
 """
 from __future__ import annotations
@@ -29,13 +30,13 @@ class Preset:
 
 PRESETS = {
     "draft": Preset(
-        "draft", RenderSettings(samples=1, max_depth=4), 7.6, 3.49e-2,
+        "draft", RenderSettings(samples=1, max_depth=4), 5.5, 3.49e-2,
         "pixel centres, 4 bounces (the image stops changing past 4 here): interactive previews"),
     "final": Preset(
-        "final", RenderSettings(samples=16, max_depth=8), 167.0, 7.90e-3,
+        "final", RenderSettings(samples=16, max_depth=8), 97.5, 7.90e-3,
         "16 stratified samples, 8 bounces: anti-aliased stills (error 4.4x lower than draft)"),
     "reference": Preset(
-        "reference", RenderSettings(samples=256, max_depth=16, precision="float64"), 4046.0, 1.36e-3,
+        "reference", RenderSettings(samples=256, max_depth=16, precision="float64"), 2782.0, 1.36e-3,
         "256 samples in float64, 16 bounces: ground truth for comparisons (at the reference's noise floor)"),
 }
 
