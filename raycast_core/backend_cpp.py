@@ -64,6 +64,20 @@ def scene_arrays(scene: Scene) -> dict:
     }
 
 
+def _max_depth(plan) -> int:
+    """plan.max_depth as an int; a bool, float or other type is refused (not truncated)."""
+    md = plan.max_depth
+    if isinstance(md, bool) or not isinstance(md, (int, np.integer)):
+        raise ValueError(f"plan.max_depth must be an integer, got {md!r}")
+    return int(md)
+
+
+def tile_path_filter(settings: RenderSettings) -> bool:
+    """Whether ``settings``' pixel filter fits the C++ tile path: the box (whatever its width, which
+    it does not use) or Blackman-Harris up to ``_core.MAX_FILTER_WIDTH`` pixels."""
+    return settings.pixel_filter == "box" or float(settings.filter_width) <= _core.MAX_FILTER_WIDTH
+
+
 def camera_frame(camera) -> dict | None:
     """The frame vectors of a perspective or orthographic camera for ``_core`` (camera_rays.h);
     None for any other camera (panoramic ones keep camera.generate_rays)."""
@@ -216,9 +230,7 @@ class CppTracer:
         sl = np.ascontiguousarray(np.asarray(plan.shadow_lights, dtype=bool).reshape(-1))
         if sl.shape != (L,):
             raise ValueError(f"plan.shadow_lights must have shape ({L},) (one per light), got {sl.shape}")
-        md = plan.max_depth
-        if isinstance(md, bool) or not isinstance(md, (int, np.integer)):
-            raise ValueError(f"plan.max_depth must be an integer, got {md!r}")
+        md = _max_depth(plan)
         rad, hit, t, pos, nrm, obj, mat, counts = self._core.shade(
             o, d, t0, t1, bool(plan.shadows), sl, bool(plan.reflection), bool(plan.refraction), int(md))
         return ShadeResult(radiance=rad, hit=hit, t=t, position=pos, normal=nrm, object_id=obj, material=mat,
@@ -235,9 +247,9 @@ class CppTracer:
         if sl.shape != (L,):
             raise ValueError(f"plan.shadow_lights must have shape ({L},) (one per light), got {sl.shape}")
         rgba, hit, pos, nrm, obj, mat, counts, sec = self._core.render_tile(
-            frame, x0, y0, x1, y1, int(plan.samples), int(settings.seed) % (1 << 64),
+            frame, x0, y0, x1, y1, int(plan.samples), int(settings.seed),
             _FILTER[settings.pixel_filter], float(settings.filter_width), bool(settings.transparent_film),
-            bool(plan.shadows), sl, bool(plan.reflection), bool(plan.refraction), int(plan.max_depth))
+            bool(plan.shadows), sl, bool(plan.reflection), bool(plan.refraction), _max_depth(plan))
         return TileResult(rgba, hit, pos, nrm, obj, mat, {k: int(v) for k, v in counts.items()},
                           dict(zip(("camera_rays", "trace_shade", "reconstruct"), sec)))
 

@@ -168,8 +168,10 @@ def render(scene: Scene, camera, settings: RenderSettings | None = None, on_tile
     tiles = list(_tiles(W, H, settings.tile_size))
     frame = None
     if settings.backend == "cpp" and _cpp_film:
-        from .backend_cpp import camera_frame
-        frame = camera_frame(camera)          # None for panoramic cameras: the NumPy path
+        from .backend_cpp import camera_frame, tile_path_filter
+        # None for panoramic cameras and for Blackman-Harris filters wider than the C++ path
+        # takes: the NumPy path.
+        frame = camera_frame(camera) if tile_path_filter(settings) else None
     for k, (x0, y0, x1, y1) in enumerate(tiles):
         if should_cancel is not None and should_cancel():
             result.cancelled = True

@@ -73,6 +73,9 @@ class RenderSettings:
             raise ValueError("threads must be an integer >= 0")
         if not (isinstance(self.tile_size, int) and self.tile_size >= 1):
             raise ValueError("tile_size must be an integer >= 1")
+        # The jitter hash takes the seed as a uint64 (sampling.py, cpp/sampler.h).
+        if not (isinstance(self.seed, int) and not isinstance(self.seed, bool) and 0 <= self.seed < 2**64):
+            raise ValueError(f"seed must be an integer in [0, 2^64), got {self.seed!r}")
 
     def with_(self, **changes) -> "RenderSettings":
         return replace(self, **changes)

@@ -138,9 +138,10 @@ def test_render_tile_path_matches_numpy_path(camera, n, pixel_filter, transparen
     old = rc.render(scene, cams[camera], s, _cpp_film=False)
     assert len(spy) == 12
     _compare(new, old, pixel_filter == "blackman_harris")
-    for stage in ("camera_rays", "trace_shade", "reconstruct"):
-        assert stage in new.stats.times
-    assert new.stats.times["trace_shade"] > 0
+    # The C++ stage timers really ran (the keys themselves are pre-filled with 0 by render()).
+    assert new.stats.times["camera_rays"] > 0 and new.stats.times["trace_shade"] > 0
+    if n > 1:
+        assert new.stats.times["reconstruct"] > 0
     if transparent:
         assert 0 < np.mean(new.combined[..., 3]) < 1      # the sky shows: alpha 0 there
 
@@ -242,14 +243,23 @@ def test_bad_tiles_samples_and_filters_are_refused():
     for kw, match in [({"rect": (0, 0, 9, 6)}, "inside the 8x6 image"), ({"rect": (3, 0, 3, 6)}, "non-empty"),
                       ({"rect": (-1, 0, 4, 6)}, "non-empty rectangle"), ({"n": 0}, r"samples must be in \[1, 65536\]"),
                       ({"n": 70000}, "samples must be"), ({"kind": 2}, "filter_kind must be 0"),
-                      ({"width": math.nan}, "filter_width must be finite"), ({"width": 0.0}, "filter_width"),
+                      ({"kind": 1, "width": math.nan}, "filter_width must be finite"),
+                      ({"kind": 1, "width": 0.0}, "filter_width"), ({"kind": 1, "width": 64.5}, r"\(0, 64\]"),
                       ({"lights": np.ones(3, bool)}, "shadow_lights: dimension 0"),
                       ({"lights": np.ones(len(scene.lights))}, "shadow_lights: expected dtype bool"),
                       ({"depth": 65}, "max_depth must be in")]:
         with pytest.raises(ValueError, match=match):
             call(**kw)
+    # The box filter does not use its width (sampling.py): any width is taken, as on the NumPy path.
+    assert call(kind=0, width=math.nan)[0].shape == (6, 8, 4)
     with pytest.raises(ValueError, match="must be a non-empty rectangle"):
         _core.pixel_samples(0, 0, 0, 4, 4, 0)
+    # Image sizes whose sample count would wrap the int64 products: refused before any allocation
+    # (these once reached the splat loops with empty buffers).
+    with pytest.raises(ValueError, match=r"width and height must be in \[1, 2\^30\]"):
+        _core.splat(np.zeros(0), np.zeros(0), np.zeros((0, 4)), 0, 0, 2**31, 2**31, 2**31, 2**31, 4, 0, 1.0)
+    with pytest.raises(ValueError, match="more than 2\\^32 samples"):
+        _core.splat(np.zeros(0), np.zeros(0), np.zeros((0, 4)), 0, 0, 2**30, 2**30, 2**30, 2**30, 4, 0, 1.0)
     px, py, _, _ = pixel_samples(0, 0, 8, 6, 4, 0)
     with pytest.raises(ValueError, match="extended tile"):
         _core.splat(px[:-1], py[:-1], np.zeros((len(px) - 1, 4)), 0, 0, 8, 6, 8, 6, 4, 0, 1.5)
@@ -257,3 +267,34 @@ def test_bad_tiles_samples_and_filters_are_refused():
         _core.splat(px, py, np.zeros((len(px), 3)), 0, 0, 8, 6, 8, 6, 4, 0, 1.5)
     with pytest.raises(ValueError, match="py contains NaN"):
         _core.splat(px, np.full(len(px), np.nan), np.zeros((len(px), 4)), 0, 0, 8, 6, 8, 6, 4, 0, 1.5)
+
+
+@pytest.mark.parametrize("pixel_filter,width,cpp", [("box", 100.0, True), ("blackman_harris", 64.0, True),
+                                                   ("blackman_harris", 80.0, False)])
+def test_filter_widths_choose_the_path_and_render_alike(pixel_filter, width, cpp, spy):
+    """Any box width and Blackman-Harris up to _core.MAX_FILTER_WIDTH take the C++ tile path;
+    wider Blackman-Harris filters (Blender allows far wider ones) render on the NumPy path. Either
+    way the picture is the NumPy path's."""
+    assert _core.MAX_FILTER_WIDTH == 64.0
+    scene, cam = demo_scenes.whitted_scene(12, 8)
+    s = rc.RenderSettings(samples=4, pixel_filter=pixel_filter, filter_width=width, tile_size=8)
+    new = rc.render(scene, cam, s)
+    assert bool(spy) == cpp
+    _compare(new, rc.render(scene, cam, s, _cpp_film=False), pixel_filter == "blackman_harris")
+
+
+def test_seeds_outside_uint64_and_fractional_depths_are_refused():
+    """Both tile paths hash the seed as a uint64, so settings refuse any other seed (the C++ path
+    once wrapped it modulo 2^64 where NumPy raised); render_tile refuses a max_depth it would
+    have truncated, as shade does."""
+    for bad in (-1, 2**64, 1.5, True):
+        with pytest.raises(ValueError, match="seed must be an integer"):
+            rc.RenderSettings(seed=bad)
+    assert rc.RenderSettings(seed=2**64 - 1).seed == 2**64 - 1
+    scene, cam = demo_scenes.whitted_scene(8, 6)
+    s = rc.RenderSettings(samples=4)
+    t, plan = CppTracer(scene, s), rc.plan_effects(scene, s)
+    import dataclasses
+    for depth in (2.5, True):
+        with pytest.raises(ValueError, match="max_depth must be an integer"):
+            t.render_tile(camera_frame(cam), (0, 0, 8, 6), dataclasses.replace(plan, max_depth=depth), s)

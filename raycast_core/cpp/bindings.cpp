@@ -437,6 +437,7 @@ void bind_tracer(nb::module_ &m, const char *name) {
 NB_MODULE(_core, m) {
     m.doc() = "raycast_core C++ core: BVH ray tracing and Whitted shading (see docs/core-api.md)";
     m.def("version", []() { return "0.2.0"; });
+    m.attr("MAX_FILTER_WIDTH") = kMaxFilterWidth;
     bind_tracer<float>(m, "Tracer32");
     bind_tracer<double>(m, "Tracer64");
     m.def("pixel_samples", &py_pixel_samples, nb::arg("x0"), nb::arg("y0"), nb::arg("x1"), nb::arg("y1"),

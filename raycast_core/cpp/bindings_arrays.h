@@ -183,8 +183,12 @@ int check_samples(int n) {
 FilterSpec check_filter(int kind, double width) {
     if (kind != kFilterBox && kind != kFilterBlackmanHarris)
         fail("filter_kind must be 0 (box) or 1 (blackman_harris), got " + std::to_string(kind));
-    if (!(std::isfinite(width) && width > 0 && width <= 64))
-        fail("filter_width must be finite and in (0, 64], got " + std::to_string(width));
+    // The box filter has no width (its footprint is the pixel, as in sampling.py); Blackman-Harris
+    // widths past kMaxFilterWidth take the NumPy path (renderer.py), whose memory grows with them.
+    if (kind == kFilterBox) width = 1.0;
+    if (!(std::isfinite(width) && width > 0 && width <= kMaxFilterWidth))
+        fail("filter_width must be finite and in (0, " + std::to_string(int(kMaxFilterWidth)) + "], got " +
+             std::to_string(width));
     FilterSpec f;
     f.kind = kind;
     f.width = width;

@@ -60,11 +60,14 @@ nb::tuple py_camera_rays(const nb::dict &camera, const AnyArray &px, const AnyAr
 nb::ndarray<nb::numpy, float> py_splat(const AnyArray &px, const AnyArray &py, const AnyArray &values, int64_t x0,
                                        int64_t y0, int64_t x1, int64_t y1, int64_t width, int64_t height,
                                        int samples, int filter_kind, double filter_width) {
-    if (width < 1 || height < 1) fail("width and height must be >= 1");
+    if (width < 1 || height < 1 || width > (1 << 30) || height > (1 << 30))
+        fail("width and height must be in [1, 2^30]");
     const PixelRect tile = check_tile(x0, y0, x1, y1, width, height);
     const int n = check_samples(samples);
     const FilterSpec f = check_filter(filter_kind, filter_width);
     const PixelRect ext = extended_rect(tile, f.margin(), width, height);
+    // The same cap as pixel_samples: the sample count (and the weight arrays below) must not wrap.
+    if (double(ext.pixels()) * n > double(1ll << 32)) fail("splat: more than 2^32 samples in the extended tile");
     const int64_t N = int64_t(ext.pixels()) * n;
     const double *x = check_array<double>(px, "px (the samples of the extended tile)", {N});
     const double *y = check_array<double>(py, "py", {N});

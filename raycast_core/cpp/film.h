@@ -31,6 +31,9 @@
 namespace rc {
 
 enum FilterKind : int { kFilterBox = 0, kFilterBlackmanHarris = 1 };
+// Widest Blackman-Harris filter the C++ tile path takes (pixels; _core.MAX_FILTER_WIDTH): the
+// weight arrays hold 2 * ceil(width / 2) + 1 entries per sample. Wider ones render on the NumPy path.
+constexpr double kMaxFilterWidth = 64.0;
 
 struct FilterSpec {
     int kind = kFilterBox;
