@@ -25,8 +25,8 @@ nb::tuple py_pixel_samples(int64_t x0, int64_t y0, int64_t x1, int64_t y1, int s
         std::vector<std::pair<double, int>> order;
         rect_samples(r, n, seed, 0, r.pixels(), px, py, order);
         for (size_t i = 0; i < N; ++i) {
-            rows[i] = r.y0 + int64_t(i / size_t(n)) / r.width();
-            cols[i] = r.x0 + int64_t(i / size_t(n)) % r.width();
+            rows[i] = r.row(i / size_t(n));
+            cols[i] = r.col(i / size_t(n));
         }
     }
     return nb::make_tuple(to_numpy(px, {N}), to_numpy(py, {N}), to_numpy(rows, {N}), to_numpy(cols, {N}));

@@ -61,7 +61,7 @@ inline void splat_weights(const FilterSpec &f, const PixelRect &ext, const Pixel
                           const double *py, size_t p0, size_t p1, double *wx, double *wy) {
     const int m = f.margin(), K = 2 * m + 1;
     for (size_t p = p0; p < p1; ++p) {
-        const int64_t row = ext.y0 + int64_t(p) / ext.width(), col = ext.x0 + int64_t(p) % ext.width();
+        const int64_t row = ext.row(p), col = ext.col(p);
         for (size_t i = p * size_t(n); i < (p + 1) * size_t(n); ++i)
             for (int o = -m; o <= m; ++o) {
                 const int64_t tc = col + o, tr = row + o;
@@ -80,7 +80,7 @@ void splat_gather(const FilterSpec &f, const PixelRect &ext, const PixelRect &ti
                   const double *wy, const T *values, size_t q0, size_t q1, float *out) {
     const int m = f.margin(), K = 2 * m + 1;
     for (size_t q = q0; q < q1; ++q) {
-        const int64_t tr = tile.y0 + int64_t(q) / tile.width(), tc = tile.x0 + int64_t(q) % tile.width();
+        const int64_t tr = tile.row(q), tc = tile.col(q);
         double acc[4] = {0, 0, 0, 0}, wsum = 0;
         for (int dj = -m; dj <= m; ++dj) {
             const int64_t sr = tr - dj;

@@ -86,13 +86,16 @@ struct PixelRect {
     int64_t width() const { return x1 - x0; }
     int64_t height() const { return y1 - y0; }
     size_t pixels() const { return size_t(width() * height()); }
+    // Image row and column of the rectangle's pixel p (row-major, row y0 first).
+    int64_t row(size_t p) const { return y0 + int64_t(p) / width(); }
+    int64_t col(size_t p) const { return x0 + int64_t(p) % width(); }
 };
 
 // Positions of the samples of pixels [p0, p1) of rect (px, py indexed by sample, see PixelRect).
 inline void rect_samples(const PixelRect &r, int n, uint64_t seed, size_t p0, size_t p1, double *px, double *py,
                          std::vector<std::pair<double, int>> &order) {
     for (size_t p = p0; p < p1; ++p) {
-        const int64_t row = r.y0 + int64_t(p) / r.width(), col = r.x0 + int64_t(p) % r.width();
+        const int64_t row = r.row(p), col = r.col(p);
         double *ox = px + p * size_t(n), *oy = py + p * size_t(n);
         pixel_offsets(seed, row, col, n, ox, oy, order);
         for (int s = 0; s < n; ++s) {

@@ -94,7 +94,7 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
     parallel_for(ext.pixels(), threads, [&](size_t b, size_t e, int) {
         std::vector<std::pair<double, int>> order;
         for (size_t p = b; p < e; ++p) {
-            const int64_t row = ext.y0 + int64_t(p) / ext.width(), col = ext.x0 + int64_t(p) % ext.width();
+            const int64_t row = ext.row(p), col = ext.col(p);
             if (row >= tile.y0 && row < tile.y1 && col >= tile.x0 && col < tile.x1) {
                 const size_t q = size_t((row - tile.y0) * tile.width() + (col - tile.x0));
                 const CameraRay r = camera_ray(cam, double(col) + 0.5, double(row) + 0.5);
