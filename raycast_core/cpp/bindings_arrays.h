@@ -6,8 +6,8 @@
 // coordinate limits of the tracer precision, index ranges, row counts; to_numpy / alloc: owned
 // output buffers handed to NumPy without a copy; check_rays / ray_at: the (N,3) (N,3) (N,) (N,)
 // ray arrays and one Ray from them; check_mask: a visibility bit mask in [0, 255];
-// check_camera / check_tile / check_samples / check_filter: the camera frame dict, a pixel
-// rectangle, a sample count and a filter of the film functions (camera_rays.h, sampler.h, film.h).
+// check_camera / check_tile / check_samples / check_sample_count / check_filter: the camera frame
+// dict, a pixel rectangle, a sample count per pixel and in all, and a filter of the film functions (camera_rays.h, sampler.h, film.h).
 #pragma once
 
 namespace {
@@ -180,6 +180,13 @@ int check_samples(int n) {
     return n;
 }
 
+// n samples for each pixel of r: at most 2^32 in all (so the sample count and the arrays sized
+// from it cannot wrap); returns the count.
+size_t check_sample_count(const PixelRect &r, int n, const std::string &what) {
+    if (double(r.pixels()) * n > double(1ll << 32)) fail(what + ": more than 2^32 samples");
+    return r.pixels() * size_t(n);
+}
+
 FilterSpec check_filter(int kind, double width) {
     if (kind != kFilterBox && kind != kFilterBlackmanHarris)
         fail("filter_kind must be 0 (box) or 1 (blackman_harris), got " + std::to_string(kind));
@@ -243,12 +250,7 @@ CameraFrame check_camera(const nb::dict &cam) {
         f.a = camera_vector(cam, "a");
         f.b = camera_vector(cam, "b");
         f.forward = camera_vector(cam, "forward");
-        // d . forward is affine in (x, y) over the image [0, 1]^2: positive at the four corners
-        // means positive everywhere, so tmin = clip_start / cos >= 0 for every ray.
-        for (int i = 0; i < 4; ++i) {
-            const Vec3<double> d = ((f.c + double(i & 1) * f.a) + double(i >> 1) * f.b) - f.e;
-            if (!(dot(d, f.forward) > 0)) fail("camera: the image plane must lie in front of the eye along 'forward'");
-        }
+        if (!image_plane_in_front(f)) fail("camera: the image plane must lie in front of the eye along 'forward'");
     } else {
         f.centre = camera_vector(cam, "centre");
         f.right = camera_vector(cam, "right");

@@ -16,8 +16,7 @@ nb::tuple py_pixel_samples(int64_t x0, int64_t y0, int64_t x1, int64_t y1, int s
     const PixelRect r = check_tile(x0, y0, x1, y1, std::numeric_limits<int32_t>::max(),
                                    std::numeric_limits<int32_t>::max());
     const int n = check_samples(samples);
-    if (double(r.pixels()) * n > double(1ll << 32)) fail("pixel_samples: more than 2^32 samples asked for");
-    const size_t N = r.pixels() * size_t(n);
+    const size_t N = check_sample_count(r, n, "pixel_samples");
     double *px = alloc<double>(N, 0.0), *py = alloc<double>(N, 0.0);
     int64_t *rows = alloc<int64_t>(N, 0), *cols = alloc<int64_t>(N, 0);
     {
@@ -66,9 +65,7 @@ nb::ndarray<nb::numpy, float> py_splat(const AnyArray &px, const AnyArray &py, c
     const int n = check_samples(samples);
     const FilterSpec f = check_filter(filter_kind, filter_width);
     const PixelRect ext = extended_rect(tile, f.margin(), width, height);
-    // The same cap as pixel_samples: the sample count (and the weight arrays below) must not wrap.
-    if (double(ext.pixels()) * n > double(1ll << 32)) fail("splat: more than 2^32 samples in the extended tile");
-    const int64_t N = int64_t(ext.pixels()) * n;
+    const int64_t N = int64_t(check_sample_count(ext, n, "splat (the extended tile)"));
     const double *x = check_array<double>(px, "px (the samples of the extended tile)", {N});
     const double *y = check_array<double>(py, "py", {N});
     const double *v = check_array<double>(values, "values", {N, 4});

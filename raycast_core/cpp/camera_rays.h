@@ -35,6 +35,17 @@ struct CameraFrame {
     double ex = 1, ey = 1;
 };
 
+// Perspective frames: whether the whole image plane lies in front of the eye along forward.
+// d . forward is affine in (x, y) over the image [0, 1]^2: positive at the four corners means
+// positive everywhere, so tmin = clip_start / cos >= 0 for every ray.
+inline bool image_plane_in_front(const CameraFrame &f) {
+    for (int i = 0; i < 4; ++i) {
+        const Vec3<double> d = ((f.c + double(i & 1) * f.a) + double(i >> 1) * f.b) - f.e;
+        if (!(dot(d, f.forward) > 0)) return false;
+    }
+    return true;
+}
+
 struct CameraRay {
     Vec3<double> o, d;
     double tmin, tmax;
