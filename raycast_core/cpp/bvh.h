@@ -273,6 +273,21 @@ RC_ALWAYS_INLINE void order_children(unsigned bits, const T *te, Make &&make, En
     cur = make(idx[0]);
 }
 
+// Pops into cur the top stack entry that is still reachable (its entry distance not past limit),
+// dropping those above it that are not; false when none is left. Shared by the traversals here
+// and in frustum.h.
+template <typename Entry, typename T>
+RC_ALWAYS_INLINE bool pop_reachable(const Entry *stack, int &sp, T limit, Entry &cur) {
+    while (sp > 0) {
+        const Entry &e = stack[--sp];
+        if (!(e.t > limit)) {
+            cur = e;
+            return true;
+        }
+    }
+    return false;
+}
+
 template <bool kCheckVis, typename Real, typename Leaf>
 inline bool bvh_traverse_wide(const Bvh &bvh, const RayPre<Real> &ray, unsigned mask, const Real &limit, Leaf &leaf) {
     const Bvh4Node *N = bvh.wide.data();
@@ -297,12 +312,7 @@ inline bool bvh_traverse_wide(const Bvh &bvh, const RayPre<Real> &ray, unsigned 
                 continue;
             }
         }
-        for (;;) {
-            if (sp == 0) return false;
-            --sp;
-            if (!(stack[sp].t > limit)) break;  // still reachable: its entry is not past the limit
-        }
-        cur = stack[sp];
+        if (!pop_reachable(stack, sp, limit, cur)) return false;
     }
 }
 
@@ -358,12 +368,7 @@ RC_TARGET_AVX2 bool bvh8_traverse(const Bvh &bvh, const RayPre<float> &ray, unsi
                 continue;
             }
         }
-        for (;;) {
-            if (sp == 0) return false;
-            --sp;
-            if (!(stack[sp].t > limit)) break;
-        }
-        cur = stack[sp];
+        if (!pop_reachable(stack, sp, limit, cur)) return false;
     }
 }
 #endif

@@ -241,12 +241,7 @@ RC_TARGET_AVX2 void bvh8_traverse_packet(const Bvh &bvh, Packet<K> &p, unsigned 
                 continue;
             }
         }
-        for (;;) {
-            if (sp == 0) return;
-            --sp;
-            if (!(stack[sp].t > limit_hi)) break;
-        }
-        cur = stack[sp];
+        if (!pop_reachable(stack, sp, limit_hi, cur)) return;
     }
 }
 #endif
