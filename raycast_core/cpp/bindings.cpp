@@ -252,13 +252,10 @@ public:
         {
             nb::gil_scoped_release release;
             parallel_for(n, threads_, [&](size_t b, size_t e, int w) {
-                RayCounts &c = counts[size_t(w)];
                 // Camera rays in packets where they apply (the same hits as ray by ray).
-                np[size_t(w)] += intersect_batch(*tracer_, b, e, kVisCamera, packets_, [&](size_t i) { return ray_at(r, i); },
-                                [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
-                    FirstHit<Real> fh;
-                    ++c.camera;
-                    const Vec3<Real> L = shader_->li_hit(ray, rec, 0, plan, c, &fh);
+                np[size_t(w)] += shade_camera_rays(*tracer_, *shader_, b, e, packets_, plan, counts[size_t(w)],
+                                                   [&](size_t i) { return ray_at(r, i); },
+                                                   [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
                     for (int k = 0; k < 3; ++k) rad[3 * i + k] = float(L[k]);
                     if (!fh.hit) return;
                     hit[i] = true;

@@ -113,4 +113,19 @@ private:
 extern template class Shader<float>;
 extern template class Shader<double>;
 
+// Camera rays [b, e), ray_at(i) -> Ray: traced with mask VIS_CAMERA (in packets where they apply,
+// tracer_packet.h) and shaded from depth 0; sink(i, radiance, first hit) per ray. Counts the camera
+// rays (and the shader's secondary rays) into counts; returns the rays traced in packets.
+template <typename Real, typename RayAt, typename Sink>
+size_t shade_camera_rays(const Tracer<Real> &tracer, const Shader<Real> &shader, size_t b, size_t e, bool packets,
+                         const EffectPlanC &plan, RayCounts &counts, RayAt &&ray_at, Sink &&sink) {
+    return intersect_batch(tracer, b, e, kVisCamera, packets, ray_at,
+                           [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
+        FirstHit<Real> fh;
+        ++counts.camera;
+        const Vec3<Real> L = shader.li_hit(ray, rec, 0, plan, counts, &fh);
+        sink(i, L, fh);
+    });
+}
+
 }  // namespace rc

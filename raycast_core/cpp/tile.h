@@ -127,14 +127,8 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
     };
     // Shades rays [b, e) of `rays`: sink(i, radiance, first hit).
     auto shade = [&](const RayBuffer<Real> &rays, size_t b, size_t e, int w, auto &&sink) {
-        RayCounts &c = counts[size_t(w)];
-        np[size_t(w)] += intersect_batch(tracer, b, e, kVisCamera, packets, [&](size_t i) { return rays.at(i); },
-                                         [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
-            FirstHit<Real> fh;
-            ++c.camera;
-            const Vec3<Real> L = shader.li_hit(ray, rec, 0, plan, c, &fh);
-            sink(i, L, fh);
-        });
+        np[size_t(w)] += shade_camera_rays(tracer, shader, b, e, packets, plan, counts[size_t(w)],
+                                           [&](size_t i) { return rays.at(i); }, sink);
     };
     // n > 1: the centre rays [b, e) intersected (mask VIS_ALL) for the data passes only.
     auto data_passes = [&](size_t b, size_t e, int w) {
