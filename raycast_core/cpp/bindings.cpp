@@ -168,9 +168,15 @@ public:
         const unsigned m = check_mask(mask);
         const size_t n = r.n;
         const Real inf = std::numeric_limits<Real>::infinity();
-        Real *t = alloc<Real>(n, inf), *bary = alloc<Real>(2 * n, 0), *pos = alloc<Real>(3 * n, 0);
-        Real *perr = alloc<Real>(3 * n, 0), *ng = alloc<Real>(3 * n, 0), *ns = alloc<Real>(3 * n, 0);
-        int32_t *prim = alloc<int32_t>(n, -1), *obj = alloc<int32_t>(n, -1), *mat = alloc<int32_t>(n, -1);
+        auto t = alloc<Real>(n, inf);
+        auto bary = alloc<Real>(2 * n, 0);
+        auto pos = alloc<Real>(3 * n, 0);
+        auto perr = alloc<Real>(3 * n, 0);
+        auto ng = alloc<Real>(3 * n, 0);
+        auto ns = alloc<Real>(3 * n, 0);
+        auto prim = alloc<int32_t>(n, -1);
+        auto obj = alloc<int32_t>(n, -1);
+        auto mat = alloc<int32_t>(n, -1);
         std::vector<size_t> np(size_t(parallel_workers(n, threads_)), 0);
         {
             nb::gil_scoped_release release;
@@ -205,8 +211,8 @@ public:
         const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
         const unsigned m = check_mask(mask);
         const size_t n = r.n;
-        Real *t = alloc<Real>(n, std::numeric_limits<Real>::infinity());
-        int32_t *prim = alloc<int32_t>(n, -1);
+        auto t = alloc<Real>(n, std::numeric_limits<Real>::infinity());
+        auto prim = alloc<int32_t>(n, -1);
         std::vector<size_t> np(size_t(parallel_workers(n, threads_)), 0);
         {
             nb::gil_scoped_release release;
@@ -226,12 +232,12 @@ public:
                                           const AnyArray &tmax, int mask) {
         const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
         const unsigned m = check_mask(mask);
-        bool *out = alloc<bool>(r.n, false);
+        auto out = alloc<bool>(r.n, false);
         std::vector<size_t> np(size_t(parallel_workers(r.n, threads_)), 0);
         {
             nb::gil_scoped_release release;
             parallel_for(r.n, threads_, [&](size_t b, size_t e, int w) {
-                np[size_t(w)] += occluded_batch(*tracer_, b, e, m, packets_, [&](size_t i) { return ray_at(r, i); }, out);
+                np[size_t(w)] += occluded_batch(*tracer_, b, e, m, packets_, [&](size_t i) { return ray_at(r, i); }, out.get());
             });
         }
         last_packet_rays_ = sum(np);  // with the GIL held again
@@ -243,10 +249,13 @@ public:
         const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
         const EffectPlanC plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth);
         const size_t n = r.n;
-        float *rad = alloc<float>(3 * n, 0.f), *nrm = alloc<float>(3 * n, 0.f);
-        bool *hit = alloc<bool>(n, false);
-        double *t = alloc<double>(n, std::numeric_limits<double>::infinity()), *pos = alloc<double>(3 * n, 0.0);
-        int32_t *obj = alloc<int32_t>(n, -1), *mat = alloc<int32_t>(n, -1);
+        auto rad = alloc<float>(3 * n, 0.f);
+        auto nrm = alloc<float>(3 * n, 0.f);
+        auto hit = alloc<bool>(n, false);
+        auto t = alloc<double>(n, std::numeric_limits<double>::infinity());
+        auto pos = alloc<double>(3 * n, 0.0);
+        auto obj = alloc<int32_t>(n, -1);
+        auto mat = alloc<int32_t>(n, -1);
         std::vector<RayCounts> counts(size_t(parallel_workers(n, threads_)));
         std::vector<size_t> np(counts.size(), 0);
         {
@@ -292,20 +301,26 @@ public:
         job.plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth);
         const size_t P = job.tile.pixels();
         TileOutput out;
-        out.rgba = alloc<float>(4 * P, 0.f);
-        out.normal = alloc<float>(3 * P, 0.f);
-        out.hit = alloc<bool>(P, false);
-        out.pos = alloc<double>(3 * P, 0.0);
-        out.object = alloc<int32_t>(P, -1);
-        out.material = alloc<int32_t>(P, -1);
+        auto rgba = alloc<float>(4 * P, 0.f);
+        auto normal = alloc<float>(3 * P, 0.f);
+        auto hit = alloc<bool>(P, false);
+        auto pos = alloc<double>(3 * P, 0.0);
+        auto object = alloc<int32_t>(P, -1);
+        auto material = alloc<int32_t>(P, -1);
+        out.rgba = rgba.get();
+        out.normal = normal.get();
+        out.hit = hit.get();
+        out.pos = pos.get();
+        out.object = object.get();
+        out.material = material.get();
         {
             nb::gil_scoped_release release;
             rc::render_tile(*tracer_, *shader_, cam, job, threads_, packets_, out);
         }
         last_packet_rays_ = out.packet_rays;
         const size_t h = size_t(job.tile.height()), w = size_t(job.tile.width());
-        return nb::make_tuple(to_numpy(out.rgba, {h, w, 4}), to_numpy(out.hit, {P}), to_numpy(out.pos, {P, 3}),
-                              to_numpy(out.normal, {P, 3}), to_numpy(out.object, {P}), to_numpy(out.material, {P}),
+        return nb::make_tuple(to_numpy(rgba, {h, w, 4}), to_numpy(hit, {P}), to_numpy(pos, {P, 3}),
+                              to_numpy(normal, {P, 3}), to_numpy(object, {P}), to_numpy(material, {P}),
                               counts_dict(out.counts),
                               nb::make_tuple(out.seconds[0], out.seconds[1], out.seconds[2]));
     }
@@ -395,7 +410,7 @@ nb::ndarray<nb::numpy, Real> py_offset(const AnyArray &p, const AnyArray &p_err,
     const Real *pn = check_array<Real>(n, "n", {int64_t(N), 3});
     const Real *pw = check_array<Real>(w, "w", {int64_t(N), 3});
     if (strategy < 0 || strategy > 3) fail("strategy must be 0 (error_bounds), 1 (ulp), 2 (fixed) or 3 (mitsuba)");
-    Real *out = alloc<Real>(3 * N, 0);
+    auto out = alloc<Real>(3 * N, 0);
     for (size_t i = 0; i < N; ++i) {
         const Vec3<Real> o = offset_ray_origin(load3<Real>(pp + 3 * i), load3<Real>(pe + 3 * i), load3<Real>(pn + 3 * i),
                                                load3<Real>(pw + 3 * i), OffsetStrategy(strategy), Real(fixed_eps));

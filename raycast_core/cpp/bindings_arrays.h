@@ -7,7 +7,8 @@
 // output buffers handed to NumPy without a copy; check_rays / ray_at: the (N,3) (N,3) (N,) (N,)
 // ray arrays and one Ray from them; check_mask: a visibility bit mask in [0, 255];
 // check_camera / check_tile / check_samples / check_sample_count / check_filter: the camera frame
-// dict, a pixel rectangle, a sample count per pixel and in all, and a filter of the film functions (camera_rays.h, sampler.h, film.h).
+// dict, a pixel rectangle, a sample count per pixel and in all, and a filter of the film
+// functions (camera_rays.h, sampler.h, film.h).
 #pragma once
 
 namespace {
@@ -113,15 +114,18 @@ void require_count(size_t got, size_t want, const char *key, const char *what) {
 
 // Owned output buffer turned into a NumPy array without a copy.
 template <typename T>
-nb::ndarray<nb::numpy, T> to_numpy(T *data, std::initializer_list<size_t> shape) {
-    nb::capsule owner(data, [](void *p) noexcept { delete[] static_cast<T *>(p); });
-    return nb::ndarray<nb::numpy, T>(data, shape, owner);
+nb::ndarray<nb::numpy, T> to_numpy(std::unique_ptr<T[]> &data, std::initializer_list<size_t> shape) {
+    nb::capsule owner(data.get(), [](void *p) noexcept { delete[] static_cast<T *>(p); });
+    T *p = data.release();  // the capsule owns it now
+    return nb::ndarray<nb::numpy, T>(p, shape, owner);
 }
 
+// An output buffer of n values (at least one), owned until to_numpy hands it to NumPy: an
+// exception in between (a failed allocation, an error re-thrown from a worker) frees it.
 template <typename T>
-T *alloc(size_t n, T fill) {
-    T *p = new T[n ? n : 1];
-    std::fill(p, p + (n ? n : 1), fill);
+std::unique_ptr<T[]> alloc(size_t n, T fill) {
+    std::unique_ptr<T[]> p(new T[n ? n : 1]);
+    std::fill(p.get(), p.get() + (n ? n : 1), fill);
     return p;
 }
 

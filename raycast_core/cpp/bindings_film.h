@@ -17,12 +17,14 @@ nb::tuple py_pixel_samples(int64_t x0, int64_t y0, int64_t x1, int64_t y1, int s
                                    std::numeric_limits<int32_t>::max());
     const int n = check_samples(samples);
     const size_t N = check_sample_count(r, n, "pixel_samples");
-    double *px = alloc<double>(N, 0.0), *py = alloc<double>(N, 0.0);
-    int64_t *rows = alloc<int64_t>(N, 0), *cols = alloc<int64_t>(N, 0);
+    auto px = alloc<double>(N, 0.0);
+    auto py = alloc<double>(N, 0.0);
+    auto rows = alloc<int64_t>(N, 0);
+    auto cols = alloc<int64_t>(N, 0);
     {
         nb::gil_scoped_release release;
         std::vector<std::pair<double, int>> order;
-        rect_samples(r, n, seed, 0, r.pixels(), px, py, order);
+        rect_samples(r, n, seed, 0, r.pixels(), px.get(), py.get(), order);
         for (size_t i = 0; i < N; ++i) {
             rows[i] = r.row(i / size_t(n));
             cols[i] = r.col(i / size_t(n));
@@ -40,8 +42,10 @@ nb::tuple py_camera_rays(const nb::dict &camera, const AnyArray &px, const AnyAr
     const double *y = check_array<double>(py, "py", {int64_t(N)});
     require_finite_values(x, N, "px");
     require_finite_values(y, N, "py");
-    double *o = alloc<double>(3 * N, 0.0), *d = alloc<double>(3 * N, 0.0);
-    double *t0 = alloc<double>(N, 0.0), *t1 = alloc<double>(N, 0.0);
+    auto o = alloc<double>(3 * N, 0.0);
+    auto d = alloc<double>(3 * N, 0.0);
+    auto t0 = alloc<double>(N, 0.0);
+    auto t1 = alloc<double>(N, 0.0);
     {
         nb::gil_scoped_release release;
         for (size_t i = 0; i < N; ++i) {
@@ -72,12 +76,12 @@ nb::ndarray<nb::numpy, float> py_splat(const AnyArray &px, const AnyArray &py, c
     require_finite_values(x, size_t(N), "px");
     require_finite_values(y, size_t(N), "py");
     const size_t K = size_t(2 * f.margin() + 1), P = tile.pixels();
-    float *out = alloc<float>(4 * P, 0.f);
+    auto out = alloc<float>(4 * P, 0.f);
     {
         nb::gil_scoped_release release;
         std::vector<double> wx(size_t(N) * K), wy(size_t(N) * K);
         splat_weights(f, ext, tile, n, x, y, 0, ext.pixels(), wx.data(), wy.data());
-        splat_gather(f, ext, tile, n, wx.data(), wy.data(), v, 0, P, out);
+        splat_gather(f, ext, tile, n, wx.data(), wy.data(), v, 0, P, out.get());
     }
     return to_numpy(out, {size_t(tile.height()), size_t(tile.width()), 4});
 }
