@@ -129,9 +129,15 @@ class _CameraBase:
         return ii.ravel() + 0.5, jj.ravel() + 0.5
 
     def depth(self, points: np.ndarray) -> np.ndarray:
-        """Blender's Z pass: distance along the viewing axis (perspective, orthographic)."""
+        """Blender's Z pass: distance along the viewing axis (perspective, orthographic).
+
+        Written out per component rather than ``rel @ forward``: a matrix product of a tile's
+        points is an OpenBLAS call, which wakes OpenBLAS's worker threads, and they then spin
+        (sched_yield) on the second core while the C++ tile that follows wants it (measured: two
+        render threads were no faster than one on 2 cores; docs/benchmarks.md)."""
         rel = np.asarray(points, float) - self.position
-        return rel @ self.forward
+        f = self.forward
+        return rel[..., 0] * f[0] + rel[..., 1] * f[1] + rel[..., 2] * f[2]
 
     @staticmethod
     def _xy(px, py, width, height):
