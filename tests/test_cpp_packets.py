@@ -282,3 +282,75 @@ def test_ties_across_leaves_and_rays_starting_on_surfaces():
     o2, d2, a0, a1 = camera(160, origin=(0.0, -2.6, 0.0), half=1.3)
     assert np.ptp(np.argmax(np.abs(d2), 1)) > 0
     assert_same_hits(tr2, o2, d2, a0, a1)
+
+
+def cone_groups(origins, centres, spread, rng):
+    """Groups of 16 rays (one packet each): group g starts at origins[g] (one point, or 16 points
+    when origins has shape (G, 16, 3)) and spreads a 4 x 4 fan of half-width `spread` around
+    direction centres[g]."""
+    a = (np.arange(4) + 0.5) / 4 * 2 - 1
+    fan = np.stack(np.meshgrid(a, a), -1).reshape(16, 2) * spread
+    d = np.repeat(centres[:, None, :], 16, 1).astype(np.float64)
+    d[:, :, 0] += fan[:, 0]
+    d[:, :, 2] += fan[:, 1]
+    d += rng.uniform(-1e-3, 1e-3, d.shape)
+    d /= np.linalg.norm(d, axis=2, keepdims=True)
+    o = origins if origins.ndim == 3 else np.repeat(origins[:, None, :], 16, 1)
+    return o.reshape(-1, 3), d.reshape(-1, 3)
+
+
+@pytest.mark.parametrize("kind", ["mixed", "masked"])
+def test_packets_with_mixed_direction_signs(kind):
+    """Packets whose rays straddle an axis (frustum.h "Mixed signs": that axis gives no frustum
+    bound and the leaf test picks near and far per ray): fans from one point over both x and z
+    signs, up to the wider spread allowed for a shared origin, and fans from 16 nearby origins
+    straddling x only. Hits, ids and occlusion must equal ray by ray, and most of these rays must
+    really take the packet path (before, a sign change anywhere sent the packet ray by ray)."""
+    tr = tracer(build(kind), precision="float32", threads=2)
+    rng = np.random.default_rng(11)
+    G = 96
+    centres = np.column_stack([rng.uniform(-0.08, 0.08, G), np.ones(G), rng.uniform(-0.08, 0.08, G)])
+    o1, d1 = cone_groups(np.tile([0.0, -3.5, 0.2], (G, 1)) + rng.uniform(-0.5, 0.5, (G, 3)), centres, 0.2, rng)
+    near = rng.uniform(-0.02, 0.02, (G, 16, 3)) + np.array([0.1, -3.0, -0.1])
+    o2, d2 = cone_groups(near, centres * [1, 1, 0] + [0, 0, 0.3], 0.1, rng)
+    for o, d in ((o1, d1), (o2, d2)):
+        assert (np.ptp(np.sign(d[:, 0]).reshape(G, 16), 1) > 0).mean() > 0.5   # mixed x signs
+        t0, t1 = np.zeros(len(o)), np.full(len(o), np.inf)
+        n = assert_same_hits(tr, o, d, t0, t1)
+        n_mask = assert_same_hits(tr, o, d, t0, t1, mask=VIS_SHADOW)
+        a, c, n_occ = both(tr, lambda: tr.occluded(o, d, t0, np.full(len(o), 4.0), VIS_SHADOW))
+        np.testing.assert_array_equal(a, c)
+        if packets_possible(tr):
+            assert min(n, n_mask, n_occ) > 0.5 * len(o)
+
+
+@pytest.mark.parametrize("shape,samples", [("area_rect", 4), ("area_disk", 5), ("area_rect", 9)])
+def test_area_light_shadow_rays_in_packets(shape, samples):
+    """The S x S shadow rays of one shading point towards an area light go to occluded_batch
+    together (shade.cpp direct): radiance, passes and ray counts must be those of ray by ray, and
+    the shadow rays must really be traced in packets (last_packet_rays counts them). S = 5 and 9
+    leave a remainder after whole packets (25 = 16 + 9, 81 = 64 + 16 + 1 in chunks of 64)."""
+    from raycast_core import Light
+    from raycast_core.plan import EffectPlan
+    b = SceneBuilder()
+    b.add_material(Material())
+    b.add_material(Material(name="shiny", phong=(0.3, 0.3, 0.3), phong_exponent=20.0))
+    b.add_object("mesh")
+    v, f = uv_sphere(30)
+    b.add_mesh(v, f, material=1)
+    b.add_object("ball")
+    b.add_sphere((-1.5, 0.2, 0.3), 0.45, object_id=1)
+    b.add_object("floor")
+    b.add_plane((0, 0, -1.2), (0, 0, 1), object_id=2)
+    b.add_light(Light(kind=shape, position=(0.3, -0.4, 3.0), direction=(0, 0, -1), u=(0.8, 0, 0), v=(0, 0.6, 0),
+                      radiance=(20, 20, 20), samples=samples))
+    tr = tracer(b.build(), precision="float32", threads=2)
+    plan = EffectPlan(shadows=True, shadow_lights=np.array([True]), reflection=False, refraction=False, max_depth=1)
+    o, d, t0, t1 = camera(96)
+    a, c, n = both(tr, lambda: tr.shade(o, d, t0, t1, plan))
+    for field in ("radiance", "hit", "t", "position", "normal", "object_id", "material"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(c, field), err_msg=field)
+    assert a.counts == c.counts and a.counts["shadow"] > 4 * len(o)
+    assert (a.radiance > 0).any() and (a.radiance == 0).any()   # lit and shadowed pixels
+    if packets_possible(tr):
+        assert n - len(o) > 0.5 * a.counts["shadow"]

@@ -278,9 +278,9 @@ public:
                 });
             });
         }
-        last_packet_rays_ = sum(np);
         RayCounts total;
         for (const RayCounts &c : counts) total += c;
+        last_packet_rays_ = sum(np) + total.shadow_in_packets;
         return nb::make_tuple(to_numpy(rad, {n, 3}), to_numpy(hit, {n}), to_numpy(t, {n}), to_numpy(pos, {n, 3}),
                               to_numpy(nrm, {n, 3}), to_numpy(obj, {n}), to_numpy(mat, {n}), counts_dict(total));
     }
@@ -379,6 +379,7 @@ private:
         plan.reflection = reflection;
         plan.refraction = refraction;
         plan.max_depth = max_depth;
+        plan.packets = packets_;
         return plan;
     }
     static nb::dict counts_dict(const RayCounts &c) {

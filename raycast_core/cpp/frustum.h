@@ -8,8 +8,8 @@
 //
 // Why the results are the single-ray traversal's, bit for bit. The frustum test is interval
 // arithmetic over the packet: origins o in [o_lo, o_hi], inverse directions inv in [inv_lo,
-// inv_hi] per axis, all rays with the same direction signs and finite inv. Rounding to nearest
-// is monotone, so fl(B - o) for every ray lies between fl(B - o_hi) and fl(B - o_lo), and
+// inv_hi] per axis, all finite, of one sign along the axis (else see "Mixed signs"). Rounding to
+// nearest is monotone, so fl(B - o) for every ray lies between fl(B - o_hi) and fl(B - o_lo), and
 // fl(x * inv) between the products of the interval corners computed in float (the corner is
 // picked by signs, below). Hence L = max(tmin_lo, lower bounds of the near-plane distances) is
 // <= every ray's entry distance t0 and U = min(limit_hi, upper bounds of the widened far-plane
@@ -20,6 +20,20 @@
 // >= its hit, and the closest hit with the smallest-id tie rule (tracer.h) does not depend on the
 // order in which leaves are offered. No NaN can appear: inv is finite and non-zero, o is finite
 // and box bounds are finite or +-inf (empty child slots), so (B - o) * inv is a number or +-inf.
+//
+// Mixed signs. Where the rays' direction signs differ along an axis i (camera rays around the
+// image centre column, shadow rays from one point to an area light above it), the corner rule
+// above does not apply. The per-ray leaf mask then picks each ray's near and far planes by the
+// sign of its own inverse direction (RayPre::neg), so it is still bvh8_traverse's test, and the
+// frustum test takes from axis i only a lower bound on entry, for children wholly on one side of
+// the origins (U gets no term from axis i):
+//   lo_i > o_hi: only rays with inv > 0 can enter; their entry fl(fl(lo - o) inv) >=
+//     fl(fl(lo - o_hi) ipos), ipos = the smallest positive inv (monotone rounding, both factors
+//     >= 0). A ray with inv < 0 has far distance fl(fl(fl(lo - o) inv) widen) < 0 <= tmin: it
+//     is rejected by its own test anyway; strictly < 0 needs the product not to underflow to -0,
+//     hence the bound is used only when every |inv| >= 1 and tmin_lo >= 0 (p.mixed_bound).
+//   hi_i < o_lo: the mirror image with the largest negative inv.
+// Otherwise axis i adds nothing (L loses a term of its max, so L <= t0 still holds).
 //
 // Coherence (make_packet): the packet path only pays when the rays' frustum is narrow; the
 // spread limits below were tuned on the benchmark batches (benchmarks/vs_embree.py): primary and
@@ -38,6 +52,11 @@ constexpr int kPacket = 16;
 // component relative to the root box's largest extent, for which the packet path is taken.
 constexpr float kPacketMaxDirSpread = 0.25f;
 constexpr float kPacketMaxOriginSpread = 0.1f;
+// Packets whose rays share one origin (camera rays, the shadow rays of one shading point towards
+// an area light) are cones from that point: their frustum stays tight at a wider direction spread.
+// 0.5 measured best with 1.0 and 2.0 on cornell.blend's 4 x 4 area light (shadow rays in packets
+// 51 % -> 92 %); 0.25 kept for the rest.
+constexpr float kPacketMaxDirSpreadPointOrigin = 0.5f;
 
 template <int K>
 struct alignas(32) Packet {
@@ -46,7 +65,10 @@ struct alignas(32) Packet {
     float o[3][K], inv[3][K], tmin[K], limit[K];
     float sh[6][K];   // shared_axes: WatertightRay's ox, oy, oz, Sx, Sy, Sz per ray
     uint32_t active;  // bit k: ray k still traced (make_packet sets all K)
-    int neg[3];
+    int neg[3];       // per axis: every ray's inverse direction is negative (unused where mixed)
+    bool mixed[3];    // per axis: the rays' direction signs differ (see "Mixed signs" above)
+    bool mixed_bound[3];          // mixed axis whose one-side entry bound applies
+    float ipos[3], ineg[3];       // mixed axis: smallest positive inv, largest negative inv
     float o_lo[3], o_hi[3], inv_lo[3], inv_hi[3], tmin_lo;
     bool shared_axes;  // every ray has the same dominant axis kz (then kx, ky, kz and sh are set)
     int kx, ky, kz;
@@ -57,8 +79,8 @@ struct alignas(32) Packet {
 // correctly rounded division as RayPre's, and the shear values Sx = -d[kx] / d[kz],
 // Sy = -d[ky] / d[kz], Sz = 1 / d[kz] are WatertightRay's (triangle.h), computed only when every
 // ray has the same dominant axis kz (p.shared_axes). False when the packet path does not apply:
-// a ray is invalid (ray.h), an inverse direction is not finite, direction signs differ, or the
-// spread is too large. extent: the largest side of the BVH root box (for the origin spread).
+// a ray is invalid (ray.h), an inverse direction is not finite, or the direction or origin
+// spread is too large (signs may differ: p.mixed). extent: the largest side of the BVH root box.
 template <int K>
 RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Packet<K> &p) {
     alignas(32) float d[3][K];
@@ -73,8 +95,8 @@ RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Pac
     const __m256 one = _mm256_set1_ps(1.0f), zero = _mm256_setzero_ps();
     // x - x == 0 exactly when x is finite.
     auto finite = [&](__m256 x) RC_TARGET_AVX2 { return _mm256_cmp_ps(_mm256_sub_ps(x, x), zero, _CMP_EQ_OQ); };
-    __m256 olo[3], ohi[3], ilo[3], ihi[3], dlo[3], dhi[3], tlo = _mm256_load_ps(p.tmin);
-    int sign[3] = {-1, -1, -1};
+    __m256 olo[3], ohi[3], ilo[3], ihi[3], dlo[3], dhi[3], ipos8[3], ineg8[3], tlo = _mm256_load_ps(p.tmin);
+    unsigned pos_seen[3] = {0, 0, 0}, neg_seen[3] = {0, 0, 0};  // lanes with inv >= 0 / < 0
     for (int j = 0; j < K; j += 8) {
         // tmin < tmax is false when either is NaN (Ray::valid).
         __m256 ok = _mm256_cmp_ps(_mm256_load_ps(p.tmin + j), _mm256_load_ps(p.limit + j), _CMP_LT_OQ);
@@ -84,13 +106,18 @@ RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Pac
             const __m256 inv = _mm256_div_ps(one, dd);
             _mm256_store_ps(p.inv[i] + j, inv);
             ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_and_ps(finite(o), finite(dd)), finite(inv)));
-            const int s = _mm256_movemask_ps(inv);  // sign bits: RayPre::neg
-            if ((s != 0 && s != 0xFF) || (sign[i] >= 0 && s != sign[i])) return false;
-            sign[i] = s;
+            const unsigned s = unsigned(_mm256_movemask_ps(inv));  // sign bits: RayPre::neg
+            neg_seen[i] |= s;
+            pos_seen[i] |= ~s & 0xFFu;
             olo[i] = j ? _mm256_min_ps(olo[i], o) : o;
             ohi[i] = j ? _mm256_max_ps(ohi[i], o) : o;
             ilo[i] = j ? _mm256_min_ps(ilo[i], inv) : inv;
             ihi[i] = j ? _mm256_max_ps(ihi[i], inv) : inv;
+            // Positive lanes only (others +inf) / negative lanes only (others -inf).
+            const __m256 ip = _mm256_blendv_ps(inv, _mm256_set1_ps(std::numeric_limits<float>::infinity()), inv);
+            const __m256 in = _mm256_blendv_ps(_mm256_set1_ps(-std::numeric_limits<float>::infinity()), inv, inv);
+            ipos8[i] = j ? _mm256_min_ps(ipos8[i], ip) : ip;
+            ineg8[i] = j ? _mm256_max_ps(ineg8[i], in) : in;
             dlo[i] = j ? _mm256_min_ps(dlo[i], dd) : dd;
             dhi[i] = j ? _mm256_max_ps(dhi[i], dd) : dd;
         }
@@ -106,16 +133,25 @@ RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Pac
         _mm256_store_ps(a, v);
         return std::max({a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]});
     };
+    bool point_origin = true;
+    for (int i = 0; i < 3; ++i) point_origin = point_origin && hmin(olo[i]) == hmax(ohi[i]);
+    const float max_dir_spread = point_origin ? kPacketMaxDirSpreadPointOrigin : kPacketMaxDirSpread;
     for (int i = 0; i < 3; ++i) {
-        p.neg[i] = sign[i] ? 1 : 0;
+        p.mixed[i] = pos_seen[i] && neg_seen[i];
+        p.neg[i] = neg_seen[i] && !p.mixed[i] ? 1 : 0;
         p.o_lo[i] = hmin(olo[i]);
         p.o_hi[i] = hmax(ohi[i]);
         p.inv_lo[i] = hmin(ilo[i]);
         p.inv_hi[i] = hmax(ihi[i]);
-        if (!(hmax(dhi[i]) - hmin(dlo[i]) <= kPacketMaxDirSpread) || !(p.o_hi[i] - p.o_lo[i] <= kPacketMaxOriginSpread * extent))
+        if (!(hmax(dhi[i]) - hmin(dlo[i]) <= max_dir_spread) || !(p.o_hi[i] - p.o_lo[i] <= kPacketMaxOriginSpread * extent))
             return false;
     }
     p.tmin_lo = hmin(tlo);
+    for (int i = 0; i < 3; ++i) {
+        p.ipos[i] = hmin(ipos8[i]);
+        p.ineg[i] = hmax(ineg8[i]);
+        p.mixed_bound[i] = p.mixed[i] && p.tmin_lo >= 0 && p.ipos[i] >= 1 && p.ineg[i] <= -1;
+    }
     p.active = K == 32 ? 0xFFFFFFFFu : (1u << K) - 1u;
     // Dominant axis per ray, as WatertightRay: max_component_index(|d|).
     const Vec3<float> d0 = vabs(rays[0].d);
@@ -178,8 +214,10 @@ RC_TARGET_AVX2 void bvh8_traverse_packet(const Bvh &bvh, Packet<K> &p, unsigned 
     float limit_hi = -std::numeric_limits<float>::infinity();
     for (uint32_t a = active; a; a &= a - 1) limit_hi = std::max(limit_hi, p.limit[__builtin_ctz(a)]);
     int near[3], far[3];
-    __m256 olo[3], ohi[3], ilo[3], ihi[3];
+    __m256 olo[3], ohi[3], ilo[3], ihi[3], ipos[3], ineg[3];
     for (int i = 0; i < 3; ++i) {
+        ipos[i] = _mm256_set1_ps(p.ipos[i]);
+        ineg[i] = _mm256_set1_ps(p.ineg[i]);
         near[i] = p.neg[i] ? 24 + 8 * i : 8 * i;
         far[i] = p.neg[i] ? 8 * i : 24 + 8 * i;
         olo[i] = _mm256_set1_ps(p.o_lo[i]);
@@ -199,8 +237,14 @@ RC_TARGET_AVX2 void bvh8_traverse_packet(const Bvh &bvh, Packet<K> &p, unsigned 
                 __m256 t0 = _mm256_load_ps(p.tmin + j), t1 = _mm256_load_ps(p.limit + j);
                 for (int i = 0; i < 3; ++i) {
                     const __m256 o = _mm256_load_ps(p.o[i] + j), inv = _mm256_load_ps(p.inv[i] + j);
-                    const __m256 tn = _mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(box[near[i] + cur.child]), o), inv);
-                    const __m256 tf = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(box[far[i] + cur.child]), o), inv), widen);
+                    __m256 bn = _mm256_set1_ps(box[near[i] + cur.child]), bf = _mm256_set1_ps(box[far[i] + cur.child]);
+                    if (p.mixed[i]) {  // near/far per ray (near[i] is lo here): hi/lo where inv < 0
+                        const __m256 lo = bn;
+                        bn = _mm256_blendv_ps(lo, bf, inv);
+                        bf = _mm256_blendv_ps(bf, lo, inv);
+                    }
+                    const __m256 tn = _mm256_mul_ps(_mm256_sub_ps(bn, o), inv);
+                    const __m256 tf = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(bf, o), inv), widen);
                     t0 = _mm256_max_ps(tn, t0);
                     t1 = _mm256_min_ps(tf, t1);
                 }
@@ -218,6 +262,15 @@ RC_TARGET_AVX2 void bvh8_traverse_packet(const Bvh &bvh, Packet<K> &p, unsigned 
             const float *box = &n.lo[0][0];
             __m256 L = tmin8, U = _mm256_set1_ps(limit_hi);
             for (int i = 0; i < 3; ++i) {
+                if (p.mixed[i]) {  // entry bound for children on one side of the origins ("Mixed signs")
+                    if (!p.mixed_bound[i]) continue;
+                    const __m256 lo = _mm256_load_ps(box + 8 * i), hi = _mm256_load_ps(box + 24 + 8 * i);
+                    __m256 li = _mm256_set1_ps(-std::numeric_limits<float>::infinity());
+                    li = _mm256_blendv_ps(li, _mm256_mul_ps(_mm256_sub_ps(lo, ohi[i]), ipos[i]), _mm256_cmp_ps(lo, ohi[i], _CMP_GT_OQ));
+                    li = _mm256_blendv_ps(li, _mm256_mul_ps(_mm256_sub_ps(hi, olo[i]), ineg[i]), _mm256_cmp_ps(hi, olo[i], _CMP_LT_OQ));
+                    L = _mm256_max_ps(li, L);
+                    continue;
+                }
                 const __m256 bn = _mm256_load_ps(box + near[i]), bf = _mm256_load_ps(box + far[i]);
                 // x = B - o over o in [o_lo, o_hi]: [B - o_hi, B - o_lo].
                 const __m256 tn = lower_product(_mm256_sub_ps(bn, ohi[i]), _mm256_sub_ps(bn, olo[i]), ilo[i], ihi[i], p.neg[i]);

@@ -75,26 +75,70 @@ Shader<Real>::Shader(const Tracer<Real> &tracer, const ShadeView &v) : tracer_(t
     world_ = load3<Real>(v.world_color);
 }
 
-// Shadow ray from the offset origin towards the light sample q (nullptr: the sun, direction wi).
+// Shadow ray from the offset origin o towards the light sample q (nullptr: the sun, direction
+// wi); false when there is nothing to trace (q is the origin itself: nothing in between).
 template <typename Real>
-bool Shader<Real>::shadowed(const SurfaceHit<Real> &h, const Vec3<Real> &ngf, const Vec3<Real> &wi,
-                            const Vec3<Real> *q, RayCounts &counts) const {
-    const TracerOptions &opt = tracer_.options();
-    Ray<Real> sr;
-    sr.o = offset_ray_origin(h.p, h.p_err, ngf, wi, opt.offset, Real(opt.fixed_epsilon));
+bool Shader<Real>::shadow_ray(const Vec3<Real> &o, const Vec3<Real> &wi, const Vec3<Real> *q, Ray<Real> &sr) const {
+    sr.o = o;
     sr.tmin = 0;
     if (q) {
         const Vec3<Real> v = *q - sr.o;
         const Real dist = length(v);
-        if (!(dist > 0)) return false;  // the light sample is the origin itself: nothing in between
+        if (!(dist > 0)) return false;
         sr.d = v / dist;
         sr.tmax = dist * Real(1 - kShadowEpsilon);
     } else {
         sr.d = wi;
         sr.tmax = std::numeric_limits<Real>::infinity();
     }
-    ++counts.shadow;
-    return tracer_.occluded(sr, kVisShadow);
+    return true;
+}
+
+// Light sample (i, j) of l (area lights: cell (i, j) of S x S; others: i = j = 0) seen from h:
+// false when it contributes exactly nothing (below the surface or the light, outside a spot cone,
+// E == 0). Otherwise wi, E (irradiance at normal incidence), cos_s = nsf.wi and q (the sample
+// point; unused for the sun).
+template <typename Real>
+bool Shader<Real>::light_sample(const LightC<Real> &l, int i, int j, const SurfaceHit<Real> &h, const Vec3<Real> &nsf,
+                                const Vec3<Real> &ngf, LightSample<Real> &s) const {
+    const bool area = l.kind == kLightAreaRect || l.kind == kLightAreaDisk;
+    const int S = area ? l.samples : 1;
+    Real dist = 0;
+    if (l.kind == kLightSun) {
+        s.wi = -l.direction;
+        s.E = l.radiance;
+    } else {
+        s.q = l.position;
+        if (area) {
+            Real a = Real(2) * (Real(i) + Real(0.5)) / Real(S) - Real(1);
+            Real b = Real(2) * (Real(j) + Real(0.5)) / Real(S) - Real(1);
+            if (l.kind == kLightAreaDisk) concentric_disk(a, b, a, b);
+            s.q = l.position + a * l.u + b * l.v;
+        }
+        const Vec3<Real> v = s.q - h.p;
+        dist = length(v);
+        if (!(dist > 0)) return false;
+        s.wi = v / dist;
+    }
+    s.cos_s = dot(nsf, s.wi);
+    if (s.cos_s <= 0 || dot(ngf, s.wi) <= 0) return false;
+    if (l.kind == kLightPoint) {
+        s.E = l.radiance / (dist * dist);
+    } else if (l.kind == kLightSpot) {
+        const Real cos_theta = -dot(s.wi, l.direction);
+        Real falloff;
+        if (cos_theta <= l.cos_half) falloff = 0;
+        else if (l.blend == 0) falloff = 1;
+        else falloff = smoothstep01((cos_theta - l.cos_half) / ((Real(1) - l.cos_half) * l.blend));
+        s.E = l.radiance * (falloff / (dist * dist));
+    } else if (area) {
+        const Real cos_l = -dot(s.wi, l.direction);
+        if (cos_l <= 0) return false;
+        s.E = l.radiance * (cos_l * (l.area / Real(S * S)) / (dist * dist));
+    }
+    // Effect economy: a sample that contributes exactly nothing (outside a spot cone, zero power,
+    // E underflowed) traces no shadow ray.
+    return !all_zero(s.E);
 }
 
 template <typename Real>
@@ -102,60 +146,69 @@ Vec3<Real> Shader<Real>::direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, 
                                 const Vec3<Real> &ngf, const MaterialC<Real> &m, const EffectPlanC &plan,
                                 RayCounts &counts) const {
     Vec3<Real> L(0, 0, 0);
+    // Every shadow ray starts at offset_ray_origin(p, p_err, ngf, wi): a light sample only gets
+    // one when ngf.wi > 0 (light_sample), so the offset side is +ngf for all of them and the
+    // origin is computed once, with w = ngf.
+    const TracerOptions &opt = tracer_.options();
+    const Vec3<Real> origin =
+        plan.shadows ? offset_ray_origin(h.p, h.p_err, ngf, ngf, opt.offset, Real(opt.fixed_epsilon)) : h.p;
     const Vec3<Real> diffuse = m.color * Real(1 / kPi);
     const Real phong_norm = (m.phong_exponent + Real(8)) * Real(1 / (8 * kPi));
+    auto add = [&](const LightSample<Real> &s) {
+        L += diffuse * s.E * s.cos_s;
+        if (m.has_phong) {
+            const Vec3<Real> hv = normalize(s.wi - d);
+            const Real spec = std::pow(std::max(Real(0), dot(nsf, hv)), m.phong_exponent);
+            L += m.phong * s.E * (phong_norm * spec * s.cos_s);
+        }
+    };
     for (size_t li = 0; li < lights_.size(); ++li) {
         const LightC<Real> &l = lights_[li];
         const bool trace = plan.shadows && li < plan.shadow_lights.size() && plan.shadow_lights[li];
         const bool area = l.kind == kLightAreaRect || l.kind == kLightAreaDisk;
+        const bool sun = l.kind == kLightSun;
         const int S = area ? l.samples : 1;
+        if (area && trace && plan.packets && S * S >= kPacket) {
+            // The S x S shadow rays of one shading point share their origin: up to kShadowChunk
+            // contributing samples are gathered, traced by occluded_batch (in packets where the
+            // packet path applies, the same answers as ray by ray) and summed in sample order,
+            // so the radiance is the loop's below, bit for bit.
+            LightSample<Real> buf[kShadowChunk];
+            Ray<Real> rays[kShadowChunk];
+            bool occluded[kShadowChunk];
+            int n = 0, traced = 0;
+            auto flush = [&]() {
+                counts.shadow += uint64_t(traced);
+                counts.shadow_in_packets += occluded_batch(tracer_, 0, size_t(traced), kVisShadow, true,
+                                                           [&](size_t k) { return rays[k]; }, occluded);
+                for (int k = 0, r = 0; k < n; ++k)
+                    if (!(buf[k].traced && occluded[r++])) add(buf[k]);
+                n = traced = 0;
+            };
+            for (int i = 0; i < S; ++i) {
+                for (int j = 0; j < S; ++j) {
+                    LightSample<Real> &s = buf[n];
+                    if (!light_sample(l, i, j, h, nsf, ngf, s)) continue;
+                    s.traced = shadow_ray(origin, s.wi, &s.q, rays[traced]);
+                    traced += s.traced;
+                    if (++n == kShadowChunk) flush();
+                }
+            }
+            if (n) flush();
+            continue;
+        }
         for (int i = 0; i < S; ++i) {
             for (int j = 0; j < S; ++j) {
-                Vec3<Real> wi, E, q;
-                const bool sun = l.kind == kLightSun;
-                Real dist = 0;
-                if (sun) {
-                    wi = -l.direction;
-                    E = l.radiance;
-                } else {
-                    q = l.position;
-                    if (area) {
-                        Real a = Real(2) * (Real(i) + Real(0.5)) / Real(S) - Real(1);
-                        Real b = Real(2) * (Real(j) + Real(0.5)) / Real(S) - Real(1);
-                        if (l.kind == kLightAreaDisk) concentric_disk(a, b, a, b);
-                        q = l.position + a * l.u + b * l.v;
+                LightSample<Real> s;
+                if (!light_sample(l, i, j, h, nsf, ngf, s)) continue;
+                if (trace) {
+                    Ray<Real> sr;
+                    if (shadow_ray(origin, s.wi, sun ? nullptr : &s.q, sr)) {
+                        ++counts.shadow;
+                        if (tracer_.occluded(sr, kVisShadow)) continue;
                     }
-                    const Vec3<Real> v = q - h.p;
-                    dist = length(v);
-                    if (!(dist > 0)) continue;
-                    wi = v / dist;
                 }
-                const Real cos_s = dot(nsf, wi);
-                if (cos_s <= 0 || dot(ngf, wi) <= 0) continue;
-                if (l.kind == kLightPoint) {
-                    E = l.radiance / (dist * dist);
-                } else if (l.kind == kLightSpot) {
-                    const Real cos_theta = -dot(wi, l.direction);
-                    Real falloff;
-                    if (cos_theta <= l.cos_half) falloff = 0;
-                    else if (l.blend == 0) falloff = 1;
-                    else falloff = smoothstep01((cos_theta - l.cos_half) / ((Real(1) - l.cos_half) * l.blend));
-                    E = l.radiance * (falloff / (dist * dist));
-                } else if (area) {
-                    const Real cos_l = -dot(wi, l.direction);
-                    if (cos_l <= 0) continue;
-                    E = l.radiance * (cos_l * (l.area / Real(S * S)) / (dist * dist));
-                }
-                // Effect economy: a sample that contributes exactly nothing (outside a spot cone,
-                // zero power, E underflowed) traces no shadow ray.
-                if (all_zero(E)) continue;
-                if (trace && shadowed(h, ngf, wi, sun ? nullptr : &q, counts)) continue;
-                L += diffuse * E * cos_s;
-                if (m.has_phong) {
-                    const Vec3<Real> hv = normalize(wi - d);
-                    const Real spec = std::pow(std::max(Real(0), dot(nsf, hv)), m.phong_exponent);
-                    L += m.phong * E * (phong_norm * spec * cos_s);
-                }
+                add(s);
             }
         }
     }

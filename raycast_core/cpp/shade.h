@@ -49,12 +49,17 @@ struct EffectPlanC {
     std::vector<uint8_t> shadow_lights;  // (L,)
     bool reflection = false, refraction = false;
     int max_depth = 0;
+    // Trace the shadow rays of an area light's S x S samples at one shading point with
+    // occluded_batch, in packets where the packet path applies (the same answers as ray by ray).
+    bool packets = false;
 };
 
-struct RayCounts {
+struct alignas(64) RayCounts {  // one cache line: per-worker counters must not share one (false sharing)
     uint64_t camera = 0, shadow = 0, reflection = 0, refraction = 0;
+    uint64_t shadow_in_packets = 0;  // of the shadow rays, those traced in packets (a statistic)
     RayCounts &operator+=(const RayCounts &o) {
         camera += o.camera; shadow += o.shadow; reflection += o.reflection; refraction += o.refraction;
+        shadow_in_packets += o.shadow_in_packets;
         return *this;
     }
 };
@@ -83,6 +88,18 @@ struct LightC {
     Real cos_half, blend, area;  // area: 4|u x v| (rect), pi |u x v| (disk)
 };
 
+// One light sample as direct() uses it: direction to the light wi, irradiance at normal
+// incidence E, cos_s = nsf.wi, the sample point q (not the sun), and whether a shadow ray was made.
+template <typename Real>
+struct LightSample {
+    Vec3<Real> wi, E, q;
+    Real cos_s = 0;
+    bool traced = false;
+};
+
+// Area-light samples gathered per occluded_batch call (direct()): four packets.
+constexpr int kShadowChunk = 4 * kPacket;
+
 template <typename Real>
 class Shader {
 public:
@@ -101,8 +118,9 @@ public:
 private:
     Vec3<Real> direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, const Vec3<Real> &nsf, const Vec3<Real> &ngf,
                       const MaterialC<Real> &m, const EffectPlanC &plan, RayCounts &counts) const;
-    bool shadowed(const SurfaceHit<Real> &h, const Vec3<Real> &ngf, const Vec3<Real> &wi, const Vec3<Real> *q,
-                  RayCounts &counts) const;
+    bool light_sample(const LightC<Real> &l, int i, int j, const SurfaceHit<Real> &h, const Vec3<Real> &nsf,
+                      const Vec3<Real> &ngf, LightSample<Real> &s) const;
+    bool shadow_ray(const Vec3<Real> &o, const Vec3<Real> &wi, const Vec3<Real> *q, Ray<Real> &ray) const;
 
     const Tracer<Real> &tracer_;
     std::vector<MaterialC<Real>> materials_;

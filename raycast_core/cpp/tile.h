@@ -180,6 +180,7 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
     });
     for (const RayCounts &c : counts) out.counts += c;
     for (size_t v : np) out.packet_rays += v;
+    out.packet_rays += out.counts.shadow_in_packets;
     out.seconds[1] = since(t0);
 
     // --- splat ----------------------------------------------------------------------------------
