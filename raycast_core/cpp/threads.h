@@ -1,9 +1,13 @@
-// threads.h - runs a batch of independent rays on several threads with static chunking.
+// threads.h - runs a batch of independent rays on several threads, chunk by chunk.
 //
-// parallel_for(n, threads, fn) splits [0, n) into contiguous chunks of kChunk items and hands
-// chunk c to worker c % workers (static round-robin, no work stealing). Every item is computed by
-// the same code from the same inputs whatever the worker count, and results are written to
-// per-item slots, so outputs are bitwise identical for any thread count. Per-worker accumulators
+// parallel_for(n, threads, fn) splits [0, n) into contiguous chunks of kChunk items; each worker
+// takes the next chunk from a shared counter until none is left (dynamic scheduling). A static
+// round-robin split left one worker idle when the cost of a tile's rows is uneven: with 32-pixel
+// tile rows (16 spp = 2 chunks per row) worker 0 got every left half and worker 1 every right
+// half, and a tile at the image border whose right half sees only the background ran no faster
+// on two workers than on one (measured on cornell.blend, docs/benchmarks.md). Every item is
+// computed by the same code from the same inputs whichever worker takes it, and results are
+// written to per-item slots, so outputs are bitwise identical for any thread count. Per-worker accumulators
 // (ray counts) are indexed by worker and summed by the caller in worker order; they are integer
 // sums, so their total does not depend on the split either.
 //
@@ -13,6 +17,7 @@
 #pragma once
 
 #include <algorithm>
+#include <atomic>
 #include <cstddef>
 #include <exception>
 #include <mutex>
@@ -35,8 +40,9 @@ template <typename Fn>
 inline int parallel_for(size_t n, int threads, Fn &&fn) {
     const size_t chunks = (n + kChunk - 1) / kChunk;
     const int workers = int(std::min<size_t>(size_t(resolve_threads(threads)), std::max<size_t>(chunks, 1)));
+    std::atomic<size_t> next{0};
     auto run = [&](int w) {
-        for (size_t c = size_t(w); c < chunks; c += size_t(workers))
+        for (size_t c; (c = next.fetch_add(1, std::memory_order_relaxed)) < chunks;)
             fn(c * kChunk, std::min(n, (c + 1) * kChunk), w);
     };
     if (workers <= 1) {
