@@ -83,6 +83,17 @@ struct alignas(32) Packet {
 // spread is too large (signs may differ: p.mixed). extent: the largest side of the BVH root box.
 template <int K>
 RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Packet<K> &p) {
+    // Incoherent rays fail here, before the copies and divisions below: a direction spread over
+    // the largest limit either origin case allows (NaN directions pass on to the full checks).
+    constexpr float max_spread = std::max(kPacketMaxDirSpread, kPacketMaxDirSpreadPointOrigin);
+    for (int i = 0; i < 3; ++i) {
+        float lo = rays[0].d[i], hi = lo;
+        for (int k = 1; k < K; ++k) {
+            lo = std::min(lo, rays[k].d[i]);
+            hi = std::max(hi, rays[k].d[i]);
+        }
+        if (hi - lo > max_spread) return false;
+    }
     alignas(32) float d[3][K];
     for (int k = 0; k < K; ++k) {
         for (int i = 0; i < 3; ++i) {
