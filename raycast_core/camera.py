@@ -190,7 +190,8 @@ class PerspectiveCamera(_CameraBase):
         e, c, a, b = self.image_plane()
         d = c[None, :] + x[:, None] * a[None, :] + y[:, None] * b[None, :] - e[None, :]
         d /= np.linalg.norm(d, axis=1, keepdims=True)
-        cos = d @ self.forward
+        f = self.forward   # cos = d . forward, summed as cpp/camera_rays.h does (no BLAS: camera.depth)
+        cos = (d[:, 0] * f[0] + d[:, 1] * f[1]) + d[:, 2] * f[2]
         origins = np.broadcast_to(e, d.shape).copy()
         return CameraRays(origins, d, self.clip_start / cos, self.clip_end / cos)
 
@@ -285,6 +286,7 @@ class PanoramicCamera(_CameraBase):
             st = np.sin(theta)
             d_cam = np.stack([st * u / safe_r, st * v / safe_r, -np.cos(theta)], 1)
             tmax = np.where(valid, tmax, -np.inf)
-        d = d_cam @ rot.T
+        # d = d_cam @ rot.T, written out (no BLAS call per tile: see camera.depth)
+        d = (d_cam[:, 0:1] * rot[:, 0] + d_cam[:, 1:2] * rot[:, 1]) + d_cam[:, 2:3] * rot[:, 2]
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         return CameraRays(np.broadcast_to(eye, d.shape).copy(), d, np.full(n, float(self.clip_start)), tmax)

@@ -6,8 +6,8 @@ Every input is seeded. Tolerances, and why:
 * camera rays (float64): origins bit-identical (elementwise operations in NumPy's order);
   directions within 1 ulp (the same operations, but |d| comes from np.linalg.norm, a reduction
   whose order NumPy does not promise; it is bit-identical on the project machine); tmin, tmax
-  within 4 ulps (NumPy's ``d @ forward`` is a BLAS dot, with FMA and its own order: a cos a couple
-  of ulps off, then one division).
+  within 4 ulps: cos = d . forward is summed in the same order on both sides (camera.py no longer
+  calls BLAS for it), so only a 1-ulp direction can move cos by an ulp or two, then one division.
 * splat and whole renders, box filter: bit-identical. Same samples, the rays rounded to the tracer
   precision (a 1-ulp float64 difference survives rounding to float32 only with probability
   about 2^-29 per component), the same shader, and the splat sums in NumPy's order.

@@ -11,8 +11,8 @@
 //   orthographic: o = (centre + ((y - 1/2) ey) up) + ((x - 1/2) ex) right, d = direction,
 //                 tmin = clip_start, tmax = clip_end (centre already includes the shift).
 // Invariants: the same double operations in the same order as the NumPy code, so origins and
-// directions are bit-identical to it; |d| = sqrt((dx^2 + dy^2) + dz^2) as np.linalg.norm. Only
-// cos may differ by a few ulps: NumPy's d @ forward is a BLAS dot (FMA, its own summation order).
+// directions are bit-identical to it; |d| = sqrt((dx^2 + dy^2) + dz^2) as np.linalg.norm, and
+// cos = (dx fx + dy fy) + dz fz as camera.py sums it.
 // Panoramic cameras stay in camera.py (the renderer does not call this for them).
 #pragma once
 
