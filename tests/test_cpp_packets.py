@@ -354,3 +354,29 @@ def test_area_light_shadow_rays_in_packets(shape, samples):
     assert (a.radiance > 0).any() and (a.radiance == 0).any()   # lit and shadowed pixels
     if packets_possible(tr):
         assert n - len(o) > 0.5 * a.counts["shadow"]
+
+
+@pytest.mark.parametrize("tmax", [np.inf, 100.0])
+def test_packet_mixed_on_every_axis(tmax):
+    """Regression (review of the mixed-sign packets): 16 rays from one point whose directions are
+    mixed in sign on all three axes (non-unit, |d| = 0.17, so the spread limit passes) and
+    tmax = inf. No axis then rejected the empty child slots (box +inf..-inf, ref 0 = the root), the
+    root was entered again and again and the stack overflowed (segfault). Results must equal ray
+    by ray."""
+    b = SceneBuilder()
+    b.add_material(Material())
+    b.add_object("s")
+    b.add_sphere((0, 0, 0), 1.0, object_id=0)
+    b.add_sphere((3, 0, 0), 1.0, object_id=0)
+    v, f = uv_sphere(8, center=(0.0, -4.0, 0.0), r=0.5)
+    b.add_mesh(v, f, object_id=0)
+    tr = tracer(b.build(), precision="float32", threads=1)
+    s = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)] * 2, float)
+    o = np.tile([0.0, -5.0, 0.0], (16, 1))
+    for d in (0.1 * s, 0.1 * s + [0, 0.01, 0]):
+        t0, t1 = np.zeros(16), np.full(16, tmax)
+        assert_same_hits(tr, o, d, t0, t1)
+        a, c, n = both(tr, lambda: tr.occluded(o, d, t0, t1))
+        np.testing.assert_array_equal(a, c)
+        if packets_possible(tr):
+            assert n == 16

@@ -31,9 +31,12 @@
 //     fl(fl(lo - o_hi) ipos), ipos = the smallest positive inv (monotone rounding, both factors
 //     >= 0). A ray with inv < 0 has far distance fl(fl(fl(lo - o) inv) widen) < 0 <= tmin: it
 //     is rejected by its own test anyway; strictly < 0 needs the product not to underflow to -0,
-//     hence the bound is used only when every |inv| >= 1 and tmin_lo >= 0 (p.mixed_bound).
+//     hence the bound is used only when every |inv| >= 1 and tmin_lo >= 0 (p.mixed_bound; both
+//     always hold today: a mixed axis within the spread limit has |d_i| <= 0.5, and the bindings
+//     and the shader give tmin >= 0; the check keeps the argument local).
 //   hi_i < o_lo: the mirror image with the largest negative inv.
-// Otherwise axis i adds nothing (L loses a term of its max, so L <= t0 still holds).
+// Otherwise axis i adds nothing (L loses a term of its max, so L <= t0 still holds). Either way
+// an empty child slot (lo > hi: no ray enters it) gets U = -inf from axis i.
 //
 // Coherence (make_packet): the packet path only pays when the rays' frustum is narrow; the
 // spread limits below were tuned on the benchmark batches (benchmarks/vs_embree.py): primary and
@@ -274,8 +277,11 @@ RC_TARGET_AVX2 void bvh8_traverse_packet(const Bvh &bvh, Packet<K> &p, unsigned 
             __m256 L = tmin8, U = _mm256_set1_ps(limit_hi);
             for (int i = 0; i < 3; ++i) {
                 if (p.mixed[i]) {  // entry bound for children on one side of the origins ("Mixed signs")
-                    if (!p.mixed_bound[i]) continue;
                     const __m256 lo = _mm256_load_ps(box + 8 * i), hi = _mm256_load_ps(box + 24 + 8 * i);
+                    // Empty slots (lo = +inf, hi = -inf, ref 0 = the root) get U = -inf here: a
+                    // packet mixed on all three axes has no other axis to reject them.
+                    U = _mm256_blendv_ps(U, _mm256_set1_ps(-std::numeric_limits<float>::infinity()), _mm256_cmp_ps(lo, hi, _CMP_GT_OQ));
+                    if (!p.mixed_bound[i]) continue;
                     __m256 li = _mm256_set1_ps(-std::numeric_limits<float>::infinity());
                     li = _mm256_blendv_ps(li, _mm256_mul_ps(_mm256_sub_ps(lo, ohi[i]), ipos[i]), _mm256_cmp_ps(lo, ohi[i], _CMP_GT_OQ));
                     li = _mm256_blendv_ps(li, _mm256_mul_ps(_mm256_sub_ps(hi, olo[i]), ineg[i]), _mm256_cmp_ps(hi, olo[i], _CMP_LT_OQ));
