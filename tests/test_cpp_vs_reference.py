@@ -155,7 +155,7 @@ def test_intersect_matches_reference(prec, tri, mask):
     assert np.sum(occ_c != occ_r) <= len(diff)        # only where the closest hits disagreed
 
 
-def shade_scene():
+def shade_scene(rect_samples=2):
     b = SceneBuilder()
     b.set_world((0.05, 0.07, 0.1))
     b.add_material(Material("diffuse", color=(0.8, 0.7, 0.6)))
@@ -178,7 +178,7 @@ def shade_scene():
                       spot_cos_half=np.cos(0.5), spot_blend=0.3))
     b.add_light(Light("sun", direction=(-0.3, 0.2, -1), radiance=(1.0, 1.0, 0.9)))
     b.add_light(Light("area_rect", position=(0, 0, 5), direction=(0, 0, -1), radiance=(5, 5, 5),
-                      u=(0.5, 0, 0), v=(0, 0.5, 0), samples=2))
+                      u=(0.5, 0, 0), v=(0, 0.5, 0), samples=rect_samples))
     b.add_light(Light("area_disk", position=(-1, 2, 4), direction=(0, -0.3, -1), radiance=(4, 3, 3),
                       u=(0.4, 0, 0), v=(0, 0.4, 0.12), samples=3, cast_shadow=False))
     return b.build()
@@ -196,9 +196,11 @@ def camera_rays(w, h):
     return np.tile(eye, (w * h, 1)), d
 
 
-@pytest.mark.parametrize("prec", ["float32", "float64"])
-def test_shade_matches_reference(prec):
-    sc = shade_scene()
+# rect_samples 4 and 9: the rect light's 16 / 81 shadow rays per shading point go through
+# occluded_batch in packets (shade.cpp direct; 81 leaves a remainder traced ray by ray).
+@pytest.mark.parametrize("prec,rect_samples", [("float32", 2), ("float64", 2), ("float32", 4), ("float32", 9)])
+def test_shade_matches_reference(prec, rect_samples):
+    sc = shade_scene(rect_samples)
     st = RenderSettings(precision=prec)
     o, d = camera_rays(48, 36)
     n = len(o)
