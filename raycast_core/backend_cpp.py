@@ -145,9 +145,9 @@ class CppTracer:
 
     @property
     def packets(self) -> bool:
-        """Coherent ray packets in ``intersect``, ``intersect_ids``, ``occluded`` and for the
-        camera rays of ``shade`` (default on): runs of 16 consecutive coherent rays traverse the BVH
-        together (cpp/frustum.h). Results are bit-identical either way; off forces the ray-by-ray
+        """Coherent ray packets in ``intersect``, ``intersect_ids``, ``occluded`` and in ``shade``
+        (its camera rays, and the S x S shadow rays of a shading point towards an area light;
+        default on): runs of 16 consecutive coherent rays traverse the BVH together (cpp/frustum.h). Results are bit-identical either way; off forces the ray-by-ray
         path (tests compare the two)."""
         return bool(self._core.packets)
 
@@ -157,9 +157,10 @@ class CppTracer:
 
     @property
     def last_packet_rays(self) -> int:
-        """How many rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` / ``shade``
-        call traced in packets (0 where the packet path does not apply: float64, Moller-Trumbore,
-        no AVX2, or incoherent rays)."""
+        """How many rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` / ``shade`` /
+        ``render_tile`` call traced in packets (0 where the packet path does not apply: float64,
+        Moller-Trumbore, no AVX2, or incoherent rays). For ``shade`` and ``render_tile`` it counts
+        camera and shadow rays, so it can exceed the number of camera rays."""
         return int(self._core.last_packet_rays)
 
     def bvh_info(self) -> dict:

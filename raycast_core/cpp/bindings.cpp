@@ -17,9 +17,10 @@
 //                                          record (for shadow-type queries and benchmarks)
 //   .occluded(o, d, tmin, tmax, mask) -> (N,) bool
 //   .packets (bool, read/write, default True): coherent packets in the three queries above and
-//                                          for shade's camera rays (tracer_packet.h; results
-//                                          identical either way);
-//   .last_packet_rays (int): rays the last of those calls traced in packets
+//                                          in shade / render_tile (camera rays, area-light
+//                                          shadow rays; tracer_packet.h; results identical
+//                                          either way);
+//   .last_packet_rays (int): rays the last of those calls traced in packets (camera + shadow)
 //   .shade(o, d, tmin, tmax, shadows, shadow_lights, reflection, refraction, max_depth)
 //        -> (radiance, hit, t, position, normal, object_id, material, counts dict)
 //   .render_tile(camera, x0, y0, x1, y1, samples, seed, filter_kind, filter_width, transparent,
