@@ -380,3 +380,32 @@ def test_packet_mixed_on_every_axis(tmax):
         np.testing.assert_array_equal(a, c)
         if packets_possible(tr):
             assert n == 16
+
+
+@pytest.mark.parametrize("kind", ["mesh", "mixed"])
+def test_packets_over_a_fine_mesh(kind):
+    """A packet over a mesh much finer than its rays' spacing reaches many small leaves with one
+    or two of its rays each; those leaves test ray by ray (test_pack, 4 triangles per test)
+    instead of in the lanes (tracer_packet.h packet_blas). Same hits as ray by ray, for closest
+    hit, ids and occlusion, with and without spheres and planes in the scene."""
+    b = SceneBuilder()
+    b.add_material(Material())
+    b.add_object("fine")
+    v, f = uv_sphere(160)
+    b.add_mesh(v, f)
+    if kind == "mixed":
+        b.add_object("balls")
+        b.add_sphere((-1.2, -1.0, 0.3), 0.3, object_id=1)
+        b.add_object("floor")
+        b.add_plane((0, 0, -1.2), (0, 0, 1), object_id=2)
+    tr = tracer(b.build(), precision="float32", threads=2)
+    assert tr.bvh_info()["primitives"] > 50000
+    o, d, t0, t1 = camera(200)
+    n = assert_same_hits(tr, o, d, t0, t1)
+    (so, sd, s0, s1), refl = secondary(tr, o, d)
+    a, c, n_occ = both(tr, lambda: tr.occluded(so, sd, s0, s1))
+    np.testing.assert_array_equal(a, c)
+    assert a.any() and not a.all()
+    n_refl = assert_same_hits(tr, *refl)
+    if packets_possible(tr):
+        assert n > 0.5 * len(o) and n_occ > 0.3 * len(so) and n_refl > 0

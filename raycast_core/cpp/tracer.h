@@ -277,6 +277,12 @@ private:
         explicit PackRay(const WatertightRay<float> &w, float tmin_)
             : ox(_mm_set1_ps(w.ox)), oy(_mm_set1_ps(w.oy)), oz(_mm_set1_ps(w.oz)), Sx(_mm_set1_ps(w.Sx)),
               Sy(_mm_set1_ps(w.Sy)), Sz(_mm_set1_ps(w.Sz)), tmin(_mm_set1_ps(tmin_)), kx(w.kx), ky(w.ky), kz(w.kz) {}
+        // From ray k of a shared-axes packet, whose sh rows hold WatertightRay's ox .. Sz.
+        template <int K>
+        PackRay(const Packet<K> &P, int k)
+            : ox(_mm_set1_ps(P.sh[0][k])), oy(_mm_set1_ps(P.sh[1][k])), oz(_mm_set1_ps(P.sh[2][k])),
+              Sx(_mm_set1_ps(P.sh[3][k])), Sy(_mm_set1_ps(P.sh[4][k])), Sz(_mm_set1_ps(P.sh[5][k])),
+              tmin(_mm_set1_ps(P.tmin[k])), kx(P.kx), ky(P.ky), kz(P.kz) {}
     };
     template <typename Hit>
     bool test_pack(const Blas &B, size_t p, const PackRay &pr, float limit, Hit &&hit) const;

@@ -163,7 +163,14 @@ uint32_t Tracer<Real>::packet_blas(size_t bi, Packet<K> &P, const RayPre<Real> *
         };
         auto leaf = [&](uint32_t first, unsigned count, uint32_t ray_bits) -> uint32_t {
             uint32_t done = 0;
-            if (P.shared_axes) {
+            // Rays in the lanes (one 8-lane test per triangle) or ray by ray (test_pack: one test
+            // per 4 triangles), whichever takes fewer tests: few rays reach each small leaf of a
+            // fine mesh (1M triangles: 2.1 rays per leaf of 4 triangles). The arithmetic is
+            // test_pack's either way. With visibility checks per slot the lanes are kept (the
+            // ray-by-ray slot loop would need RayPre / WatertightRay per ray).
+            const unsigned nr = unsigned(__builtin_popcount(ray_bits));
+            const bool lanes = P.shared_axes && (check_vis || nr * ((count + 3) / 4) >= count * ((nr + 7) / 8));
+            if (lanes) {
                 done = leaf_packet_avx2<K, kAny>(B, first, count, ray_bits, P, vis_mask, hit_k);
                 if constexpr (kAny) ray_bits &= ~done;
                 if (!S_) ray_bits = 0;  // triangles done; no spheres to test ray by ray
@@ -184,8 +191,8 @@ uint32_t Tracer<Real>::packet_blas(size_t bi, Packet<K> &P, const RayPre<Real> *
                             one(h.t, S.id[s], h.b0, h.b1, h.b2, uint32_t(s));
                     }
                 } else {
-                    if (!P.shared_axes) {
-                        const PackRay pr(wr[k], pre[k].tmin);
+                    if (!lanes) {
+                        const PackRay pr = P.shared_axes ? PackRay(P, k) : PackRay(wr[k], pre[k].tmin);
                         for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe && !(kAny && hit); ++p)
                             test_pack(B, p, pr, P.limit[k], one);
                     }
