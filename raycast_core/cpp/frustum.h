@@ -78,6 +78,18 @@ struct alignas(32) Packet {
 };
 
 #if RC_BVH_AVX2
+// Smallest / largest of the 8 lanes (log-step shuffles).
+RC_TARGET_AVX2 inline float hmin8(__m256 v) {
+    __m128 m = _mm_min_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+    m = _mm_min_ps(m, _mm_movehl_ps(m, m));
+    return _mm_cvtss_f32(_mm_min_ss(m, _mm_shuffle_ps(m, m, 1)));
+}
+RC_TARGET_AVX2 inline float hmax8(__m256 v) {
+    __m128 m = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+    m = _mm_max_ps(m, _mm_movehl_ps(m, m));
+    return _mm_cvtss_f32(_mm_max_ss(m, _mm_shuffle_ps(m, m, 1)));
+}
+
 // Fills p from K rays (limit = each ray's tmax), 8 rays per AVX register: 1 / d is the same
 // correctly rounded division as RayPre's, and the shear values Sx = -d[kx] / d[kz],
 // Sy = -d[ky] / d[kz], Sz = 1 / d[kz] are WatertightRay's (triangle.h), computed only when every
@@ -137,33 +149,25 @@ RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Pac
         }
         if (_mm256_movemask_ps(ok) != 0xFF) return false;
     }
-    auto hmin = [](__m256 v) RC_TARGET_AVX2 {
-        alignas(32) float a[8];
-        _mm256_store_ps(a, v);
-        return std::min({a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]});
-    };
-    auto hmax = [](__m256 v) RC_TARGET_AVX2 {
-        alignas(32) float a[8];
-        _mm256_store_ps(a, v);
-        return std::max({a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]});
-    };
+    // Every value reduced below is finite (checked above), so the reductions are exact in any
+    // order (a -0 / +0 choice compares equal wherever these bounds are used).
     bool point_origin = true;
-    for (int i = 0; i < 3; ++i) point_origin = point_origin && hmin(olo[i]) == hmax(ohi[i]);
-    const float max_dir_spread = point_origin ? kPacketMaxDirSpreadPointOrigin : kPacketMaxDirSpread;
     for (int i = 0; i < 3; ++i) {
+        p.o_lo[i] = hmin8(olo[i]);
+        p.o_hi[i] = hmax8(ohi[i]);
+        point_origin = point_origin && p.o_lo[i] == p.o_hi[i];
+    }
+    const float max_dir_spread = point_origin ? kPacketMaxDirSpreadPointOrigin : kPacketMaxDirSpread;
+    p.tmin_lo = hmin8(tlo);
+    for (int i = 0; i < 3; ++i) {
+        if (!(hmax8(dhi[i]) - hmin8(dlo[i]) <= max_dir_spread) || !(p.o_hi[i] - p.o_lo[i] <= kPacketMaxOriginSpread * extent))
+            return false;
         p.mixed[i] = pos_seen[i] && neg_seen[i];
         p.neg[i] = neg_seen[i] && !p.mixed[i] ? 1 : 0;
-        p.o_lo[i] = hmin(olo[i]);
-        p.o_hi[i] = hmax(ohi[i]);
-        p.inv_lo[i] = hmin(ilo[i]);
-        p.inv_hi[i] = hmax(ihi[i]);
-        if (!(hmax(dhi[i]) - hmin(dlo[i]) <= max_dir_spread) || !(p.o_hi[i] - p.o_lo[i] <= kPacketMaxOriginSpread * extent))
-            return false;
-    }
-    p.tmin_lo = hmin(tlo);
-    for (int i = 0; i < 3; ++i) {
-        p.ipos[i] = hmin(ipos8[i]);
-        p.ineg[i] = hmax(ineg8[i]);
+        p.inv_lo[i] = hmin8(ilo[i]);
+        p.inv_hi[i] = hmax8(ihi[i]);
+        p.ipos[i] = p.mixed[i] ? hmin8(ipos8[i]) : 0.0f;
+        p.ineg[i] = p.mixed[i] ? hmax8(ineg8[i]) : 0.0f;
         p.mixed_bound[i] = p.mixed[i] && p.tmin_lo >= 0 && p.ipos[i] >= 1 && p.ineg[i] <= -1;
     }
     p.active = K == 32 ? 0xFFFFFFFFu : (1u << K) - 1u;
