@@ -149,8 +149,9 @@ RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Pac
         }
         if (_mm256_movemask_ps(ok) != 0xFF) return false;
     }
-    // Every value reduced below is finite (checked above), so the reductions are exact in any
-    // order (a -0 / +0 choice compares equal wherever these bounds are used).
+    // No value reduced below is NaN (checked above: o, d, inv finite, tmin < tmax), so the
+    // reductions are exact in any order (a -0 / +0 choice compares equal wherever these bounds
+    // are used).
     bool point_origin = true;
     for (int i = 0; i < 3; ++i) {
         p.o_lo[i] = hmin8(olo[i]);

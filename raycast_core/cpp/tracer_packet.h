@@ -125,7 +125,8 @@ bool Tracer<Real>::packet_setup(const Ray<Real> *rays, unsigned mask, Packet<K> 
 // Per-ray RayPre / WatertightRay, built only where a leaf needs them (scalar divisions cost a
 // tenth of the packet time): spheres (spheres_in_leaf) and rays that do not share the dominant
 // axis (test_pack or the slot loop, ray by ray). Shared-axis packets test triangles with
-// leaf_packet_avx2, which reads only the packet (and checks slot visibility itself).
+// leaf_packet_avx2, or ray by ray with test_pack on a PackRay built from the packet's sh rows;
+// both read only the packet.
 template <typename Real>
 template <int K>
 void Tracer<Real>::per_ray_setup(const Ray<Real> *rays, const Packet<K> &P, RayPre<Real> *pre,
@@ -139,8 +140,9 @@ void Tracer<Real>::per_ray_setup(const Ray<Real> *rays, const Packet<K> &P, RayP
 
 // The packet (its rays in P.active) through one BLAS; kAny: returns the rays that hit (and
 // leave P.active), else the closest hits go to accept(k, t, global id, b0, b1, b2, slot, blas).
-// Per leaf: the AVX2 packet test when the rays share their dominant axis; otherwise, ray by ray,
-// test_pack (every slot visible) or closest_impl's slot loop with the visibility check.
+// Per leaf: the AVX2 packet test when the rays share their dominant axis and enough of them
+// reach the leaf (see `lanes`); otherwise, ray by ray, test_pack (every slot visible) or
+// closest_impl's slot loop with the visibility check.
 template <typename Real>
 template <int K, bool kAny, typename Accept>
 uint32_t Tracer<Real>::packet_blas(size_t bi, Packet<K> &P, const RayPre<Real> *pre, const WatertightRay<Real> *wr,
