@@ -33,7 +33,7 @@ from .backends import tracer_class
 from .plan import EffectPlan, plan_effects
 from .rendering_space import rendering_offset, translate_camera, translate_scene
 from .sampling import filter_radius, filter_weight_1d, pixel_samples
-from .scene import Scene
+from .scene import VIS_CAMERA, Scene
 from .settings import RenderSettings
 
 BACKGROUND_DEPTH = 1e10          # Blender/Cycles Z-pass value on the background
@@ -223,7 +223,9 @@ def _numpy_tile(scene, camera, tracer, plan, settings, stats, rect, margin, W, H
         alpha = hit.astype(np.float32) if transparent else np.ones(len(hit), np.float32)
         stats.times["trace_shade"] += time.perf_counter() - t0
         return hit, pos, nrm, obj, mat, np.concatenate([rgb, alpha[:, None]], 1).reshape(h, w, 4)
-    hits = tracer.intersect(rays.origins, rays.directions, rays.tmin, rays.tmax)
+    # Camera visibility, as the shaded camera rays (and the 1-spp passes above) use: an object
+    # hidden from the camera must not appear in the depth / normal / id passes either.
+    hits = tracer.intersect(rays.origins, rays.directions, rays.tmin, rays.tmax, VIS_CAMERA)
     stats.counts["camera"] += len(rays.origins)
     hit, pos, obj, mat = hits.hit, hits.position, hits.object_id, hits.material
     nrm = _face_forward(hits.shading_normal, rays.directions, hits.geom_normal)

@@ -144,3 +144,33 @@ def test_backends_agree_on_bundled_scenes():
             np.mean((ref.object_id == -1) != (cpp.object_id == -1)) < 0.01
         for k in ("camera", "reflection", "refraction"):
             assert abs(ref.stats.counts[k] - cpp.stats.counts[k]) <= 0.01 * ref.stats.counts[k] + 2
+
+
+@pytest.mark.parametrize("backend,cpp_film", [("reference", True), ("cpp", True), ("cpp", False)])
+def test_data_passes_honour_camera_visibility_at_every_sample_count(backend, cpp_film):
+    """An object hidden from camera rays (visibility without VIS_CAMERA) must be missing from the
+    depth, normal, object and material passes at 1 spp and above alike: the data passes come from
+    pixel-centre rays, which above 1 spp used to be traced with VIS_ALL (the hidden object then
+    showed up in them), while the shaded samples and the 1-spp passes use camera visibility."""
+    from raycast_core import Material, SceneBuilder
+    from raycast_core.scene import VIS_ALL, VIS_CAMERA
+    b = SceneBuilder()
+    b.add_material(Material("wall"))
+    b.add_material(Material("ghost", color=(0.2, 0.9, 0.2)))
+    wall = b.add_object("wall")
+    b.add_plane((0, 3.0, 0), (0, -1, 0), material=0, object_id=wall)
+    ghost = b.add_object("ghost", visibility=VIS_ALL & ~VIS_CAMERA)
+    b.add_sphere((0, 0, 0.8), 1.0, material=1, object_id=ghost)
+    b.add_light(rc.Light("point", position=(2, -4, 4), radiance=(50, 50, 50)))
+    scene = b.build()
+    cam = rc.PerspectiveCamera(world_from_camera=demo_scenes.look_at((0, -6, 0.8), (0, 0, 0.8)), width=24,
+                               height=16)
+    out = {}
+    for n in (1, 4):
+        st = rc.RenderSettings(backend=backend, samples=n, pixel_filter="box")
+        out[n] = rc.render(scene, cam, st, _cpp_film=cpp_film)
+        assert (out[n].object_id == wall).all()          # every pixel sees the wall, none the ghost
+        assert (out[n].material_index == 0).all()
+    np.testing.assert_array_equal(out[1].object_id, out[4].object_id)
+    np.testing.assert_allclose(out[1].depth, out[4].depth, rtol=1e-6)   # float32 vs float32 pass
+    np.testing.assert_array_equal(out[1].normal, out[4].normal)

@@ -14,7 +14,7 @@
 //          pixel; rays in float64, rounded to the tracer precision (as the Python path's astype);
 //   trace: items [0, P) the centre rays, [P, P + N) the samples. n = 1: the centre rays shaded
 //          (radiance and first hit, as Tracer.shade); n > 1: the centre rays intersected with
-//          mask VIS_ALL for the data passes (normal face-forwarded against the float64
+//          mask VIS_CAMERA for the data passes (normal face-forwarded against the float64
 //          direction, as renderer._face_forward) and the samples shaded (radiance kept as float32);
 //   splat: n > 1: film.h; n = 1 the radiance itself. Transparent film: RGB 0 and alpha 0 where
 //          the camera ray missed, alpha 1 elsewhere; otherwise alpha 1.
@@ -115,7 +115,6 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
     std::vector<RayCounts> counts(static_cast<size_t>(parallel_workers(P + N, threads)));
     std::vector<size_t> np(counts.size(), 0);
     const EffectPlanC &plan = job.plan;
-    const unsigned all = kVisCamera | kVisShadow | kVisReflection | kVisTransmission;
     auto pass = [&](size_t i, const FirstHit<Real> &fh, const Vec3<double> &nrm) {
         out.hit[i] = fh.hit;
         out.object[i] = fh.hit ? fh.object : -1;
@@ -130,10 +129,11 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
         np[size_t(w)] += shade_camera_rays(tracer, shader, b, e, packets, plan, counts[size_t(w)],
                                            [&](size_t i) { return rays.at(i); }, sink);
     };
-    // n > 1: the centre rays [b, e) intersected (mask VIS_ALL) for the data passes only.
+    // n > 1: the centre rays [b, e) intersected (mask VIS_CAMERA, as the shaded camera rays) for
+    // the data passes only.
     auto data_passes = [&](size_t b, size_t e, int w) {
         counts[size_t(w)].camera += e - b;
-        np[size_t(w)] += intersect_batch(tracer, b, e, all, packets, [&](size_t i) { return centre.at(i); },
+        np[size_t(w)] += intersect_batch(tracer, b, e, kVisCamera, packets, [&](size_t i) { return centre.at(i); },
                                          [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
             FirstHit<Real> fh;
             SurfaceHit<Real> h;
