@@ -75,13 +75,10 @@ nb::ndarray<nb::numpy, float> py_splat(const AnyArray &px, const AnyArray &py, c
     const double *v = check_array<double>(values, "values", {N, 4});
     require_finite_values(x, size_t(N), "px");
     require_finite_values(y, size_t(N), "py");
-    const size_t K = size_t(2 * f.margin() + 1), P = tile.pixels();
-    auto out = alloc<float>(4 * P, 0.f);
+    auto out = alloc<float>(4 * tile.pixels(), 0.f);
     {
         nb::gil_scoped_release release;
-        std::vector<double> wx(size_t(N) * K), wy(size_t(N) * K);
-        splat_weights(f, ext, tile, n, x, y, 0, ext.pixels(), wx.data(), wy.data());
-        splat_gather(f, ext, tile, n, wx.data(), wy.data(), v, 0, P, out.get());
+        splat_tile(f, ext, tile, n, x, y, v, out.get(), 1);
     }
     return to_numpy(out, {size_t(tile.height()), size_t(tile.width()), 4});
 }

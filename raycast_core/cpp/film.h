@@ -25,8 +25,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <vector>
 
 #include "sampler.h"
+#include "threads.h"
 
 namespace rc {
 
@@ -88,7 +90,7 @@ void splat_gather(const FilterSpec &f, const PixelRect &ext, const PixelRect &ti
             for (int di = -m; di <= m; ++di) {
                 const int64_t sc = tc - di;
                 if (sc < ext.x0 || sc >= ext.x1) continue;
-                const size_t p = size_t((sr - ext.y0) * ext.width() + (sc - ext.x0));
+                const size_t p = ext.index(sr, sc);
                 double part[4] = {0, 0, 0, 0}, pw = 0;
                 for (size_t i = p * size_t(n); i < (p + 1) * size_t(n); ++i) {
                     // A zero weight adds +0.0 (the partial sums start at +0.0, so never -0.0: the
@@ -104,6 +106,21 @@ void splat_gather(const FilterSpec &f, const PixelRect &ext, const PixelRect &ti
         }
         for (int c = 0; c < 4; ++c) out[4 * q + size_t(c)] = float(acc[c] / std::max(wsum, 1e-300));
     }
+}
+
+// The whole splat of a tile: weights for every sample of ext, then every tile pixel gathered,
+// each stage a parallel_for over independent pixels (identical output for any thread count).
+template <typename T>
+void splat_tile(const FilterSpec &f, const PixelRect &ext, const PixelRect &tile, int n, const double *px,
+                const double *py, const T *values, float *out, int threads) {
+    const size_t K = size_t(2 * f.margin() + 1);
+    std::vector<double> wx(ext.pixels() * size_t(n) * K), wy(ext.pixels() * size_t(n) * K);
+    parallel_for(ext.pixels(), threads, [&](size_t b, size_t e, int) {  // pixels of ext
+        splat_weights(f, ext, tile, n, px, py, b, e, wx.data(), wy.data());
+    });
+    parallel_for(tile.pixels(), threads, [&](size_t b, size_t e, int) {  // pixels of the tile
+        splat_gather(f, ext, tile, n, wx.data(), wy.data(), values, b, e, out);
+    });
 }
 
 }  // namespace rc

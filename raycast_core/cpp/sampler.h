@@ -89,6 +89,9 @@ struct PixelRect {
     // Image row and column of the rectangle's pixel p (row-major, row y0 first).
     int64_t row(size_t p) const { return y0 + int64_t(p) / width(); }
     int64_t col(size_t p) const { return x0 + int64_t(p) % width(); }
+    // The inverse: pixel index of image (row, col), which must lie in the rectangle.
+    size_t index(int64_t row, int64_t col) const { return size_t((row - y0) * width() + (col - x0)); }
+    bool contains(int64_t row, int64_t col) const { return row >= y0 && row < y1 && col >= x0 && col < x1; }
 };
 
 // Positions of the samples of pixels [p0, p1) of rect (px, py indexed by sample, see PixelRect).

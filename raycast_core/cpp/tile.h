@@ -95,8 +95,8 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
         std::vector<std::pair<double, int>> order;
         for (size_t p = b; p < e; ++p) {
             const int64_t row = ext.row(p), col = ext.col(p);
-            if (row >= tile.y0 && row < tile.y1 && col >= tile.x0 && col < tile.x1) {
-                const size_t q = size_t((row - tile.y0) * tile.width() + (col - tile.x0));
+            if (tile.contains(row, col)) {
+                const size_t q = tile.index(row, col);
                 const CameraRay r = camera_ray(cam, double(col) + 0.5, double(row) + 0.5);
                 centre.store(q, r);
                 if (multi)
@@ -185,16 +185,7 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
 
     // --- splat ----------------------------------------------------------------------------------
     t0 = clock::now();
-    if (multi) {
-        const size_t K = size_t(2 * job.filter.margin() + 1);
-        std::vector<double> wx(N * K), wy(N * K);
-        parallel_for(ext.pixels(), threads, [&](size_t b, size_t e, int) {  // pixels of ext
-            splat_weights(job.filter, ext, tile, job.n, px.data(), py.data(), b, e, wx.data(), wy.data());
-        });
-        parallel_for(P, threads, [&](size_t b, size_t e, int) {  // pixels of the tile
-            splat_gather(job.filter, ext, tile, job.n, wx.data(), wy.data(), values.data(), b, e, out.rgba);
-        });
-    }
+    if (multi) splat_tile(job.filter, ext, tile, job.n, px.data(), py.data(), values.data(), out.rgba, threads);
     out.seconds[2] = since(t0);
 }
 
