@@ -72,11 +72,17 @@ const T *scene_array(const nb::dict &arrays, const char *key, std::initializer_l
     return p;
 }
 
+// Every one of the n values finite; `what` names the array in the error.
 template <typename T>
-void require_finite(const T *p, size_t n, const char *key) {
+void require_finite_values(const T *p, size_t n, const std::string &what) {
     for (size_t i = 0; i < n; ++i)
         if (!std::isfinite(double(p[i])))
-            fail(std::string("scene array '") + key + "' contains NaN or Inf (element " + std::to_string(i) + ")");
+            fail(what + " contains NaN or Inf (element " + std::to_string(i) + ")");
+}
+
+template <typename T>
+void require_finite(const T *p, size_t n, const char *key) {
+    require_finite_values(p, n, std::string("scene array '") + key + "'");
 }
 
 // Scene coordinates must stay far from overflow in the tracer precision: the intersection tests
@@ -163,13 +169,6 @@ unsigned check_mask(int mask) {
     return unsigned(mask);
 }
 
-template <typename T>
-void require_finite_values(const T *p, size_t n, const char *key) {
-    for (size_t i = 0; i < n; ++i)
-        if (!std::isfinite(double(p[i])))
-            fail(std::string(key) + " contains NaN or Inf (element " + std::to_string(i) + ")");
-}
-
 // A non-empty pixel rectangle [x0, x1) x [y0, y1) inside a width x height image.
 PixelRect check_tile(int64_t x0, int64_t y0, int64_t x1, int64_t y1, int64_t width, int64_t height) {
     if (!(0 <= x0 && x0 < x1 && x1 <= width && 0 <= y0 && y0 < y1 && y1 <= height))
@@ -206,29 +205,28 @@ FilterSpec check_filter(int kind, double width) {
     return f;
 }
 
-double camera_scalar(const nb::dict &cam, const char *key) {
+// Entry `key` of the camera dict as a T; `expected` ends the error when it is not one.
+template <typename T>
+T camera_entry(const nb::dict &cam, const char *key, const char *expected) {
     if (!cam.contains(key)) fail(std::string("camera '") + key + "' is missing");
-    double v;
     try {
-        v = nb::cast<double>(cam[key]);
+        return nb::cast<T>(cam[key]);
     } catch (const std::exception &) {
-        fail(std::string("camera '") + key + "' must be a number");
+        fail(std::string("camera '") + key + "' " + expected);
     }
+}
+
+double camera_scalar(const nb::dict &cam, const char *key) {
+    const double v = camera_entry<double>(cam, key, "must be a number");
     if (!std::isfinite(v)) fail(std::string("camera '") + key + "' must be finite, got " + std::to_string(v));
     return v;
 }
 
 Vec3<double> camera_vector(const nb::dict &cam, const char *key) {
-    if (!cam.contains(key)) fail(std::string("camera '") + key + "' is missing");
-    AnyArray a;
-    try {
-        a = nb::cast<AnyArray>(cam[key]);
-    } catch (const std::exception &) {
-        fail(std::string("camera '") + key + "' is not a CPU array");
-    }
-    const double *p = check_array<double>(a, std::string("camera '") + key + "'", {3});
-    for (int k = 0; k < 3; ++k)
-        if (!std::isfinite(p[k])) fail(std::string("camera '") + key + "' contains NaN or Inf");
+    const std::string what = std::string("camera '") + key + "'";
+    const AnyArray a = camera_entry<AnyArray>(cam, key, "is not a CPU array");  // keeps the data alive
+    const double *p = check_array<double>(a, what, {3});
+    require_finite_values(p, 3, what);
     return load3<double>(p);
 }
 
