@@ -100,14 +100,18 @@ template <int K>
 RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Packet<K> &p) {
     // Incoherent rays fail here, before the copies and divisions below: a direction spread over
     // the largest limit either origin case allows (NaN directions pass on to the full checks).
+    // The spread is kept for the check against the limit of this packet's origin case below
+    // (by then every direction is known finite, so it is the exact max - min).
     constexpr float max_spread = std::max(kPacketMaxDirSpread, kPacketMaxDirSpreadPointOrigin);
+    float dir_spread[3];
     for (int i = 0; i < 3; ++i) {
         float lo = rays[0].d[i], hi = lo;
         for (int k = 1; k < K; ++k) {
             lo = std::min(lo, rays[k].d[i]);
             hi = std::max(hi, rays[k].d[i]);
         }
-        if (hi - lo > max_spread) return false;
+        dir_spread[i] = hi - lo;
+        if (dir_spread[i] > max_spread) return false;
     }
     alignas(32) float d[3][K];
     for (int k = 0; k < K; ++k) {
@@ -121,7 +125,7 @@ RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Pac
     const __m256 one = _mm256_set1_ps(1.0f), zero = _mm256_setzero_ps();
     // x - x == 0 exactly when x is finite.
     auto finite = [&](__m256 x) RC_TARGET_AVX2 { return _mm256_cmp_ps(_mm256_sub_ps(x, x), zero, _CMP_EQ_OQ); };
-    __m256 olo[3], ohi[3], ilo[3], ihi[3], dlo[3], dhi[3], ipos8[3], ineg8[3], tlo = _mm256_load_ps(p.tmin);
+    __m256 olo[3], ohi[3], ilo[3], ihi[3], ipos8[3], ineg8[3], tlo = _mm256_load_ps(p.tmin);
     unsigned pos_seen[3] = {0, 0, 0}, neg_seen[3] = {0, 0, 0};  // lanes with inv >= 0 / < 0
     for (int j = 0; j < K; j += 8) {
         // tmin < tmax is false when either is NaN (Ray::valid).
@@ -144,8 +148,6 @@ RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Pac
             const __m256 in = _mm256_blendv_ps(_mm256_set1_ps(-std::numeric_limits<float>::infinity()), inv, inv);
             ipos8[i] = j ? _mm256_min_ps(ipos8[i], ip) : ip;
             ineg8[i] = j ? _mm256_max_ps(ineg8[i], in) : in;
-            dlo[i] = j ? _mm256_min_ps(dlo[i], dd) : dd;
-            dhi[i] = j ? _mm256_max_ps(dhi[i], dd) : dd;
         }
         if (_mm256_movemask_ps(ok) != 0xFF) return false;
     }
@@ -161,7 +163,7 @@ RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Pac
     const float max_dir_spread = point_origin ? kPacketMaxDirSpreadPointOrigin : kPacketMaxDirSpread;
     p.tmin_lo = hmin8(tlo);
     for (int i = 0; i < 3; ++i) {
-        if (!(hmax8(dhi[i]) - hmin8(dlo[i]) <= max_dir_spread) || !(p.o_hi[i] - p.o_lo[i] <= kPacketMaxOriginSpread * extent))
+        if (!(dir_spread[i] <= max_dir_spread) || !(p.o_hi[i] - p.o_lo[i] <= kPacketMaxOriginSpread * extent))
             return false;
         p.mixed[i] = pos_seen[i] && neg_seen[i];
         p.neg[i] = neg_seen[i] && !p.mixed[i] ? 1 : 0;
