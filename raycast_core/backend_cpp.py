@@ -72,6 +72,14 @@ def _max_depth(plan) -> int:
     return int(md)
 
 
+def _shadow_lights(plan, n_lights: int) -> np.ndarray:
+    """plan.shadow_lights as a contiguous (L,) bool array, one flag per light."""
+    sl = np.ascontiguousarray(np.asarray(plan.shadow_lights, dtype=bool).reshape(-1))
+    if sl.shape != (n_lights,):
+        raise ValueError(f"plan.shadow_lights must have shape ({n_lights},) (one per light), got {sl.shape}")
+    return sl
+
+
 def tile_path_filter(settings: RenderSettings) -> bool:
     """Whether ``settings``' pixel filter fits the C++ tile path: the box (whatever its width, which
     it does not use) or Blackman-Harris up to ``_core.MAX_FILTER_WIDTH`` pixels."""
@@ -147,8 +155,9 @@ class CppTracer:
     def packets(self) -> bool:
         """Coherent ray packets in ``intersect``, ``intersect_ids``, ``occluded`` and in ``shade``
         (its camera rays, and the S x S shadow rays of a shading point towards an area light;
-        default on): runs of 16 consecutive coherent rays traverse the BVH together (cpp/frustum.h). Results are bit-identical either way; off forces the ray-by-ray
-        path (tests compare the two)."""
+        default on): runs of 16 consecutive coherent rays traverse the BVH together
+        (cpp/frustum.h). Results are bit-identical either way; off forces the ray-by-ray path
+        (tests compare the two)."""
         return bool(self._core.packets)
 
     @packets.setter
@@ -227,13 +236,9 @@ class CppTracer:
 
     def shade(self, origins, directions, tmin, tmax, plan) -> ShadeResult:
         o, d, t0, t1 = self._rays(origins, directions, tmin, tmax)
-        L = len(self.scene.lights)
-        sl = np.ascontiguousarray(np.asarray(plan.shadow_lights, dtype=bool).reshape(-1))
-        if sl.shape != (L,):
-            raise ValueError(f"plan.shadow_lights must have shape ({L},) (one per light), got {sl.shape}")
-        md = _max_depth(plan)
+        sl = _shadow_lights(plan, len(self.scene.lights))
         rad, hit, t, pos, nrm, obj, mat, counts = self._core.shade(
-            o, d, t0, t1, bool(plan.shadows), sl, bool(plan.reflection), bool(plan.refraction), int(md))
+            o, d, t0, t1, bool(plan.shadows), sl, bool(plan.reflection), bool(plan.refraction), _max_depth(plan))
         return ShadeResult(radiance=rad, hit=hit, t=t, position=pos, normal=nrm, object_id=obj, material=mat,
                            counts={k: int(v) for k, v in counts.items()})
 
@@ -243,10 +248,7 @@ class CppTracer:
         shading and the filter splat; the same values as renderer._supersample_tile (docs/core-api.md).
         ``frame``: ``camera_frame(camera)``; ``rect``: (x0, y0, x1, y1)."""
         x0, y0, x1, y1 = (int(v) for v in rect)
-        L = len(self.scene.lights)
-        sl = np.ascontiguousarray(np.asarray(plan.shadow_lights, dtype=bool).reshape(-1))
-        if sl.shape != (L,):
-            raise ValueError(f"plan.shadow_lights must have shape ({L},) (one per light), got {sl.shape}")
+        sl = _shadow_lights(plan, len(self.scene.lights))
         rgba, hit, pos, nrm, obj, mat, counts, sec = self._core.render_tile(
             frame, x0, y0, x1, y1, int(plan.samples), int(settings.seed),
             _FILTER[settings.pixel_filter], float(settings.filter_width), bool(settings.transparent_film),
