@@ -172,5 +172,5 @@ def test_data_passes_honour_camera_visibility_at_every_sample_count(backend, cpp
         assert (out[n].object_id == wall).all()          # every pixel sees the wall, none the ghost
         assert (out[n].material_index == 0).all()
     np.testing.assert_array_equal(out[1].object_id, out[4].object_id)
-    np.testing.assert_allclose(out[1].depth, out[4].depth, rtol=1e-6)   # float32 vs float32 pass
+    np.testing.assert_array_equal(out[1].depth, out[4].depth)   # the same centre ray, same hit
     np.testing.assert_array_equal(out[1].normal, out[4].normal)

@@ -5,11 +5,11 @@
 // round-robin split left one worker idle when the cost of a tile's rows is uneven: with 32-pixel
 // tile rows (16 spp = 2 chunks per row) worker 0 got every left half and worker 1 every right
 // half, and a tile at the image border whose right half sees only the background ran no faster
-// on two workers than on one (measured on cornell.blend, docs/benchmarks.md). Every item is
-// computed by the same code from the same inputs whichever worker takes it, and results are
-// written to per-item slots, so outputs are bitwise identical for any thread count. Per-worker accumulators
-// (ray counts) are indexed by worker and summed by the caller in worker order; they are integer
-// sums, so their total does not depend on the split either.
+// on two workers than on one (measured on cornell.blend, docs/benchmarks.md, stop 13). Every
+// item is computed by the same code from the same inputs whichever worker takes it, and results
+// are written to per-item slots, so outputs are bitwise identical for any thread count.
+// Per-worker accumulators (ray counts) are indexed by worker and summed by the caller; they are
+// integer sums, so their total does not depend on which worker took which chunk.
 //
 // threads == 0 means std::thread::hardware_concurrency(). Small batches run on the calling thread.
 // The caller releases the GIL around parallel_for (nb::gil_scoped_release in bindings.cpp); fn must
