@@ -43,6 +43,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <type_traits>
+#include <unistd.h>
 #include <vector>
 
 #include "bbox.h"
@@ -52,6 +53,12 @@
 #define RC_BVH_SSE 1
 #else
 #define RC_BVH_SSE 0
+#endif
+
+#if defined(__GNUC__)
+#define RC_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define RC_ALWAYS_INLINE inline
 #endif
 
 namespace rc {
@@ -106,7 +113,67 @@ struct Bvh {
     std::vector<uint32_t> order;
     int depth = 0;
     uint8_t uniform_vis = 0;  // != 0: every primitive has exactly these visibility flags
+    // The leaf data the traversal prefetches (set by the tracer once its slot data is final; a
+    // hint only, never dereferenced here): slot s's data starts at leaf_data + s * leaf_slot_bytes.
+    // nullptr: leaves are not prefetched (the top level, whose leaves are BLAS indices).
+    // A leaf's data is read in groups of leaf_slot_group slots (4: the float32 SoA packets).
+    const char *leaf_data = nullptr;
+    uint32_t leaf_slot_bytes = 0, leaf_slot_group = 1;
+    // Whether the single-ray traversals prefetch (prefetch_children): set by the tracer when the
+    // wide nodes and leaf data outgrow the L2 cache (prefetch_wanted).
+    bool prefetch = false;
 };
+
+// One prefetch into all cache levels. An asm statement, not _mm_prefetch: GCC deletes loops whose
+// only effect is prefetching, so _mm_prefetch in a loop left no prefetch instruction at all.
+RC_ALWAYS_INLINE void prefetch_line(const void *p) {
+#if RC_BVH_SSE && defined(__GNUC__)
+    asm volatile("prefetcht0 %0" : : "m"(*static_cast<const char *>(p)));
+#elif RC_BVH_SSE
+    _mm_prefetch(static_cast<const char *>(p), _MM_HINT_T0);
+#else
+    (void)p;
+#endif
+}
+
+// Every 64-byte line that [p, p + bytes) touches.
+RC_ALWAYS_INLINE void prefetch_lines(const char *p, size_t bytes) {
+    const uintptr_t end = uintptr_t(p) + bytes;
+    for (uintptr_t q = uintptr_t(p) & ~uintptr_t(63); q < end; q += 64) prefetch_line(reinterpret_cast<const char *>(q));
+}
+
+// Software prefetch of what a single-ray traversal will read when it enters child c of wide node
+// n (a node is 2 or 4 cache lines, a leaf's slot data up to 6): issued for every child whose box
+// the ray enters, as the children are ordered, so that the misses of the pushed children overlap
+// the work on the nearest one instead of stalling the ray when they are popped. perf showed the
+// incoherent rays of the 1M-triangle benchmark stalled on exactly these loads; measured there
+// (in-process A/B, 1 thread) 2.4 -> 3.1 Mrays/s, and 5.1 -> 5.8 at 100k (docs/benchmarks.md,
+// stop 14). The packet traversal (frustum.h) does not prefetch: it measured 3 to 9 % slower with
+// it. A prefetch never faults and changes no result.
+//
+// When everything a traversal reads stays in the L2 cache the prefetches are pure overhead (1k
+// and 10k triangles: 6 to 8 % slower), so a BVH prefetches only when its wide nodes and leaf data
+// together exceed the L2 size of this CPU (sysconf; 1 MiB when it is not known): prefetch_wanted.
+inline bool prefetch_wanted(size_t bytes) {
+    static const size_t l2 = [] {
+        const long v = sysconf(_SC_LEVEL2_CACHE_SIZE);
+        return v > 0 ? size_t(v) : size_t(1) << 20;
+    }();
+    return bytes > l2;
+}
+// Prefetches the children in `bits` of wide node n (prefetch_wanted decided that bvh.prefetch).
+template <int W>
+RC_ALWAYS_INLINE void prefetch_children(const Bvh &bvh, const BvhWideNode<W> *nodes, const BvhWideNode<W> &n, unsigned bits) {
+    for (; bits; bits &= bits - 1) {
+        const int c = __builtin_ctz(bits);
+        if (!n.count[c]) {
+            prefetch_lines(reinterpret_cast<const char *>(nodes + n.ref[c]), sizeof(BvhWideNode<W>));
+        } else if (bvh.leaf_data) {
+            const size_t g = bvh.leaf_slot_group, slots = (size_t(n.count[c]) + g - 1) / g * g;
+            prefetch_lines(bvh.leaf_data + size_t(n.ref[c]) * bvh.leaf_slot_bytes, slots * bvh.leaf_slot_bytes);
+        }
+    }
+}
 
 // boxes: one per primitive (non-empty); vis: its visibility flags; threads: build workers (>= 1).
 // wide8: collapse to Bvh8Node (wide8) instead of Bvh4Node (wide); leaf_cost: see kLeafCostPacked.
@@ -238,11 +305,6 @@ inline unsigned bvh4_children(const Bvh4Node &n, const WideRay<Real> &wr, unsign
 // index): the nearest becomes `cur`, the others are pushed far to near, so the stack pops them
 // near to far. One child costs no stack traffic. make(c) builds child c's stack entry. Shared by
 // the 4-wide (SSE/scalar), 8-wide (AVX2) and packet (frustum.h) traversals; bits != 0.
-#if defined(__GNUC__)
-#define RC_ALWAYS_INLINE inline __attribute__((always_inline))
-#else
-#define RC_ALWAYS_INLINE inline
-#endif
 template <int W, typename Entry, typename T, typename Make>
 RC_ALWAYS_INLINE void order_children(unsigned bits, const T *te, Make &&make, Entry *stack, int &sp, Entry &cur) {
     const int c0 = __builtin_ctz(bits);
@@ -308,6 +370,7 @@ inline bool bvh_traverse_wide(const Bvh &bvh, const RayPre<Real> &ray, unsigned 
             Real te[4];
             unsigned bits = bvh4_children<kCheckVis>(n, wr, mask, limit, te);
             if (bits) {
+                if (bvh.prefetch) prefetch_children(bvh, N, n, bits);
                 order_children<4>(bits, te, [&](int c) { return Entry{n.ref[c], n.count[c], te[c]}; }, stack, sp, cur);
                 continue;
             }
@@ -364,6 +427,7 @@ RC_TARGET_AVX2 bool bvh8_traverse(const Bvh &bvh, const RayPre<float> &ray, unsi
             _mm256_store_ps(te, t0);
             bits &= unsigned(_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ)));
             if (bits) {
+                if (bvh.prefetch) prefetch_children(bvh, N, n, bits);
                 order_children<8>(bits, te, [&](int c) { return Entry{n.ref[c], n.count[c], te[c]}; }, stack, sp, cur);
                 continue;
             }

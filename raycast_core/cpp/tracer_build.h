@@ -89,6 +89,21 @@ void Tracer<Real>::build_blas(Blas &B, const std::vector<BBoxD> &boxes, const st
         }
     }
 #endif
+    // What the traversal prefetches for a leaf (bvh.h prefetch_children): the float32 packets, which
+    // the common leaf test reads, else the slot geometry.
+#if RC_BVH_SSE
+    if constexpr (std::is_same_v<Real, float>) {
+        bvh.leaf_data = reinterpret_cast<const char *>(B.packs.data());
+        bvh.leaf_slot_bytes = uint32_t(sizeof(TriPack4) / 4);
+        bvh.leaf_slot_group = 4;
+    } else
+#endif
+    {
+        bvh.leaf_data = reinterpret_cast<const char *>(B.slot_geom.data());
+        bvh.leaf_slot_bytes = uint32_t(9 * sizeof(Real));
+    }
+    bvh.prefetch = prefetch_wanted(bvh.wide.size() * sizeof(Bvh4Node) + bvh.wide8.size() * sizeof(Bvh8Node) +
+                                   nslot * bvh.leaf_slot_bytes);
 }
 
 template <typename Real>
@@ -188,6 +203,7 @@ void Tracer<Real>::build_two_level(const SceneView &s, const Tracer *prev) {
         tlas_ids_.push_back(uint32_t(b));
     }
     tlas_ = build_bvh(boxes, bvis, 1, std::is_same_v<Real, float> && cpu_has_avx2(), kLeafCostScalar);
+    tlas_.prefetch = prefetch_wanted(tlas_.wide.size() * sizeof(Bvh4Node) + tlas_.wide8.size() * sizeof(Bvh8Node));
 }
 
 }  // namespace rc
