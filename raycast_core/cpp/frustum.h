@@ -212,6 +212,23 @@ RC_TARGET_AVX2 inline __m256 upper_product(__m256 xl, __m256 xh, __m256 il, __m2
     return _mm256_mul_ps(xl, _mm256_blendv_ps(il, ih, _mm256_cmp_ps(xl, zero, _CMP_GE_OQ)));
 }
 
+// The largest p.limit of the rays in `active` (-inf when none), 8 lanes at a time: the upper end
+// of the packet's search, recomputed after every leaf that may have lowered limits. Limits are
+// never NaN (packets hold valid rays; a limit is a tmax or next_float_up of a hit's t), so the
+// lane order does not matter. Replaced a scalar max loop whose dependency chain (16 rays) was
+// 5 % of the 1M-triangle reflection batch's samples.
+template <int K>
+RC_TARGET_AVX2 inline float max_active_limit(const Packet<K> &p, uint32_t active) {
+    const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+    const __m256 ninf = _mm256_set1_ps(-std::numeric_limits<float>::infinity());
+    __m256 m = ninf;
+    for (int j = 0; j < K; j += 8) {
+        const __m256i on = _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(int(active >> j)), bit), bit);
+        m = _mm256_max_ps(m, _mm256_blendv_ps(ninf, _mm256_load_ps(p.limit + j), _mm256_castsi256_ps(on)));
+    }
+    return hmax8(m);
+}
+
 // Front-to-back traversal of bvh.wide8 by packet p. kCheckVis: children whose visibility flags
 // miss `mask` are skipped (as bvh8_traverse<true>; false when every primitive is visible to the
 // query, bvh.uniform_vis & mask). leaf(first, count, rays) -> mask of rays that are finished (any
@@ -232,8 +249,7 @@ RC_TARGET_AVX2 void bvh8_traverse_packet(const Bvh &bvh, Packet<K> &p, unsigned 
     Entry cur{0, 0, p.tmin_lo, 0, 0};
     uint32_t active = p.active;
     if (!active) return;
-    float limit_hi = -std::numeric_limits<float>::infinity();
-    for (uint32_t a = active; a; a &= a - 1) limit_hi = std::max(limit_hi, p.limit[__builtin_ctz(a)]);
+    float limit_hi = max_active_limit(p, active);
     int near[3], far[3];
     __m256 olo[3], ohi[3], ilo[3], ihi[3], ipos[3], ineg[3];
     for (int i = 0; i < 3; ++i) {
@@ -275,8 +291,7 @@ RC_TARGET_AVX2 void bvh8_traverse_packet(const Bvh &bvh, Packet<K> &p, unsigned 
             if (rays) {
                 active &= ~leaf(cur.ref, unsigned(cur.count), rays);
                 if (!active) return;
-                limit_hi = -std::numeric_limits<float>::infinity();
-                for (uint32_t a = active; a; a &= a - 1) limit_hi = std::max(limit_hi, p.limit[__builtin_ctz(a)]);
+                limit_hi = max_active_limit(p, active);
             }
         } else {
             const Bvh8Node &n = N[cur.ref];
