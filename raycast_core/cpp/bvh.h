@@ -12,8 +12,8 @@
 // (first, count) owns the slots [first, first + count). The tracer stores primitive data in slot
 // order so that a leaf reads contiguous memory.
 //
-// Build (bvh.cpp): top-down binned SAH (Wald 2007; pbrt-v4 BVHAggregate::buildRecursive), 16
-// centroid bins on each axis (one pass bins all three axes), cost = 1 (traversal) + sum_i A_i/A N_i;
+// Build (bvh.cpp): top-down binned SAH (Wald 2007; pbrt-v4 BVHAggregate::buildRecursive), kSahBins
+// (32) centroid bins on each axis (one pass bins all three axes), cost = 1 (traversal) + sum_i A_i/A N_i;
 // a node becomes a leaf when leaf_cost * N is no more than that and it has <= kMaxLeafSize
 // primitives. Depth is capped (median splits past kSahDepth) so the traversal stacks cannot overflow. Parallel: the
 // subtrees below the first kParDepth levels (of >= kParMin primitives) are built as separate
@@ -98,7 +98,10 @@ constexpr int kMaxLeafSize = 8;
 // with the id tie rule; any hit).
 constexpr double kLeafCostPacked = 0.7;
 constexpr double kLeafCostScalar = 1.0;
-constexpr int kSahBins = 16;
+// Centroid bins per axis of the SAH split search (nodes of more than 64 primitives). 32, as
+// Embree's binned builder uses: against 16, on the 1M-triangle benchmark sphere, +2 to 4 % trace
+// throughput (incoherent, reflection, primary; same at 100k) for +2 to 5 % build time.
+constexpr int kSahBins = 32;
 constexpr int kSahDepth = 48;
 constexpr int kStackSize = 128;
 constexpr int kWideStackSize = 3 * 80 + 4;  // depth <= kSahDepth + log2(2^32) (median splits)
