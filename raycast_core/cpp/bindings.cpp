@@ -331,10 +331,12 @@ public:
     // tlas_nodes and the reuse counters blas_built / blas_reused (both levels report them).
     nb::dict bvh_info() const {
         const Tracer<Real> &t = *tracer_;
-        size_t nodes = 0, leaves = 0, max_leaf = 0, prims = 0;
+        size_t nodes = 0, leaves = 0, max_leaf = 0, prims = 0, bytes = 0, prefetching = 0;
         int depth = 0;
         for (size_t i = 0; i < t.num_blas(); ++i) {
             const Bvh &b = t.blas(i);
+            bytes += b.traversal_bytes;
+            prefetching += b.prefetch;
             for (const BvhNode &n : b.nodes)
                 if (n.count) { ++leaves; max_leaf = std::max<size_t>(max_leaf, n.count); }
             nodes += b.nodes.size();
@@ -355,6 +357,10 @@ public:
         d["tlas_nodes"] = t.tlas().nodes.size();
         d["blas_built"] = t.blas_built();
         d["blas_reused"] = t.blas_reused();
+        // What the single-ray traversals read (wide nodes and leaf data, summed over the BLASes)
+        // and how many BLASes prefetch it (bvh.h prefetch_wanted: more than the L2 cache).
+        d["traversal_bytes"] = bytes;
+        d["prefetch_blas"] = prefetching;
         return d;
     }
 

@@ -123,8 +123,9 @@ struct Bvh {
     const char *leaf_data = nullptr;
     uint32_t leaf_slot_bytes = 0, leaf_slot_group = 1;
     // Whether the single-ray traversals prefetch (prefetch_children): set by the tracer when the
-    // wide nodes and leaf data outgrow the L2 cache (prefetch_wanted).
+    // wide nodes and leaf data, traversal_bytes of them, outgrow the L2 cache (prefetch_wanted).
     bool prefetch = false;
+    size_t traversal_bytes = 0;
 };
 
 // One prefetch into all cache levels. An asm statement, not _mm_prefetch: GCC deletes loops whose
