@@ -263,7 +263,7 @@ double half_area(const BBoxF &b) {
 // Wide node (W = 4: Bvh4Node, W = 8: Bvh8Node) for binary interior node bi (appended to wide;
 // returns its index).
 template <int W, typename Node>
-uint32_t collapse(const std::vector<BvhNode> &nodes, uint32_t bi, std::vector<Node> &wide) {
+uint32_t collapse(const std::vector<BvhNode> &nodes, uint32_t bi, HugeVector<Node> &wide) {
     uint32_t kids[W] = {nodes[bi].first, nodes[bi].first + 1};
     int k = 2;
     while (k < W) {  // open the interior child with the largest area
@@ -305,7 +305,7 @@ uint32_t collapse(const std::vector<BvhNode> &nodes, uint32_t bi, std::vector<No
 }
 
 template <int W, typename Node>
-void collapse_root(const std::vector<BvhNode> &nodes, std::vector<Node> &wide) {
+void collapse_root(const std::vector<BvhNode> &nodes, HugeVector<Node> &wide) {
     wide.reserve(nodes.size() / (W / 2) + 1);
     if (nodes[0].count) {  // a single leaf: a wide root with one child
         Node r{};

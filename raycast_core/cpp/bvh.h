@@ -47,6 +47,7 @@
 #include <vector>
 
 #include "bbox.h"
+#include "huge_pages.h"
 
 #if defined(__SSE2__) || defined(_M_X64)
 #include <emmintrin.h>
@@ -111,8 +112,8 @@ constexpr uint32_t kParMin = 4096;          // smallest subtree built as a task
 
 struct Bvh {
     std::vector<BvhNode> nodes;
-    std::vector<Bvh4Node> wide;   // 4-wide collapse (empty when wide8 is used)
-    std::vector<Bvh8Node> wide8;  // 8-wide collapse (build_bvh(..., wide8 = true))
+    HugeVector<Bvh4Node> wide;   // 4-wide collapse (empty when wide8 is used)
+    HugeVector<Bvh8Node> wide8;  // 8-wide collapse (build_bvh(..., wide8 = true))
     std::vector<uint32_t> order;
     int depth = 0;
     uint8_t uniform_vis = 0;  // != 0: every primitive has exactly these visibility flags

@@ -100,11 +100,11 @@ class Tracer {
     struct Blas {
         Bvh bvh;
         size_t tri_end = 0;
-        std::vector<Real> slot_geom;
+        HugeVector<Real> slot_geom;
         std::vector<int32_t> slot_id;
         std::vector<uint8_t> slot_vis;
 #if RC_BVH_SSE
-        std::vector<TriPack4> packs;  // float32 tracers only
+        HugeVector<TriPack4> packs;  // float32 tracers only
 #endif
         // Two-level reuse key: the run's input geometry in Real (9 per triangle: p0 p1 p2;
         // 4 per sphere: c r), compared bit for bit; hash of it and the kind.
