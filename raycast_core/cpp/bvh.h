@@ -185,19 +185,29 @@ RC_ALWAYS_INLINE void prefetch_children(const Bvh &bvh, const BvhWideNode<W> *no
 Bvh build_bvh(const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &vis, int threads = 1, bool wide8 = false,
               double leaf_cost = kLeafCostScalar);
 
-// True when the CPU running this has AVX2 (checked once). The extension is compiled for the
-// x86-64 baseline; only the functions marked RC_TARGET_AVX2 use AVX instructions.
+// Bits set in x. The baseline build (no -mpopcnt) turns __builtin_popcount into a call to libgcc;
+// this is the same count inline (SWAR), for code outside the RC_TARGET_AVX2 functions.
+inline unsigned popcount32(uint32_t x) {
+    x = x - ((x >> 1) & 0x55555555u);
+    x = (x & 0x33333333u) + ((x >> 2) & 0x33333333u);
+    return (((x + (x >> 4)) & 0x0F0F0F0Fu) * 0x01010101u) >> 24;
+}
+
+// True when the CPU running this has AVX2 and POPCNT (checked once; every AVX2 CPU has POPCNT).
+// The extension is compiled for the x86-64 baseline; only the functions marked RC_TARGET_AVX2
+// use AVX instructions (and popcnt, which the baseline's __builtin_popcount calls a libgcc
+// function for: 0.7 % of the 100k primary batch's samples).
 #if RC_BVH_SSE && defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
 #define RC_BVH_AVX2 1
 #include <immintrin.h>
-#define RC_TARGET_AVX2 __attribute__((target("avx2")))
+#define RC_TARGET_AVX2 __attribute__((target("avx2,popcnt")))
 // RC_NO_AVX2=1 in the environment (read once) forces the baseline paths, to test them on AVX2 CPUs.
 inline bool cpu_has_avx2() {
     static const bool has = [] {
         const char *off = std::getenv("RC_NO_AVX2");
         if (off && off[0] && off[0] != '0') return false;
         __builtin_cpu_init();
-        return __builtin_cpu_supports("avx2") != 0;
+        return __builtin_cpu_supports("avx2") != 0 && __builtin_cpu_supports("popcnt") != 0;
     }();
     return has;
 }

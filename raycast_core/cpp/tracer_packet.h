@@ -170,7 +170,7 @@ uint32_t Tracer<Real>::packet_blas(size_t bi, Packet<K> &P, const RayPre<Real> *
             // fine mesh (1M triangles: 2.1 rays per leaf of 4 triangles). The arithmetic is
             // test_pack's either way. With visibility checks per slot the lanes are kept (the
             // ray-by-ray slot loop would need RayPre / WatertightRay per ray).
-            const unsigned nr = unsigned(__builtin_popcount(ray_bits));
+            const unsigned nr = popcount32(ray_bits);
             const bool lanes = P.shared_axes && (check_vis || nr * ((count + 3) / 4) >= count * ((nr + 7) / 8));
             if (lanes) {
                 done = leaf_packet_avx2<K, kAny>(B, first, count, ray_bits, P, vis_mask, hit_k);
