@@ -3,8 +3,6 @@ primitive, visibility masks, and results (BVH layout included) independent of th
 
 Expected values come from NumPy computations written here, never from the C++ core itself.
 """
-import os
-
 import numpy as np
 import pytest
 
@@ -85,24 +83,40 @@ def test_bvh_matches_brute_force(mask):
         assert not occ2.any()
 
 
-def _l2_bytes():
-    """The L2 size the core compares against (bvh.h prefetch_wanted: sysconf, else 1 MiB)."""
-    try:
-        v = os.sysconf("SC_LEVEL2_CACHE_SIZE")
-    except (ValueError, OSError):
-        v = 0
-    return v if v > 0 else 1 << 20
+def _brute_force_ids(sc, o, d, chunk=20000):
+    """Closest triangle id per ray (-1: none), float64 Moller-Trumbore over every triangle, in
+    chunks of triangles (rays x chunk arrays)."""
+    v = sc.positions[sc.triangles]
+    best_t = np.full(len(o), np.inf)
+    best_i = np.full(len(o), -1)
+    for s0 in range(0, len(v), chunk):
+        w = v[s0:s0 + chunk]
+        e1, e2 = w[:, 1] - w[:, 0], w[:, 2] - w[:, 0]
+        P = np.cross(d[:, None, :], e2[None])
+        det = np.sum(P * e1[None], -1)
+        T = o[:, None, :] - w[None, :, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.sum(T * P, -1) / det
+            Q = np.cross(T, e1[None])
+            x = np.sum(d[:, None, :] * Q, -1) / det
+            t = np.sum(Q * e2[None], -1) / det
+        t = np.where((u >= 0) & (x >= 0) & (u + x <= 1) & (t > 0), t, np.inf)
+        k = t.argmin(1)
+        tk = t[np.arange(len(o)), k]
+        better = tk < best_t
+        best_t[better], best_i[better] = tk[better], s0 + k[better]
+    return best_i
 
 
 @pytest.mark.parametrize("precision", ["float32", "float64"])
 def test_prefetch_only_for_bvhs_larger_than_l2_and_same_hits(precision):
-    """A BVH whose nodes and leaf data exceed the L2 cache prefetches (bvh.h prefetch_children), a
-    small one does not; either way closest hits match a float64 brute force over every triangle."""
+    """A BVH whose nodes and leaf data exceed the L2 threshold the core uses (bvh_info l2_bytes)
+    prefetches (bvh.h prefetch_children), a small one does not; either way closest hits match a
+    float64 brute force over every triangle."""
     rng = np.random.default_rng(41)
-    l2 = _l2_bytes()
-    # Every triangle owns at least 36 bytes of slot data: this many cannot fit.
-    big = max(20000, l2 // 30)
-    for ntri, expect in ((200, False), (big, True)):
+    # 150k triangles: about 12 MiB of float32 traversal data, more than any L2 we know of; the
+    # count is fixed so that the scene and rays below are the same on every machine.
+    for ntri in (200, 150000):
         c = rng.uniform(-10, 10, (ntri, 1, 3))
         p = (c + 0.3 * rng.normal(size=(ntri, 3, 3))).reshape(-1, 3)
         b = SceneBuilder()
@@ -112,24 +126,18 @@ def test_prefetch_only_for_bvhs_larger_than_l2_and_same_hits(precision):
         sc = b.build()
         tr = tracer(sc, precision=precision)
         info = tr.bvh_info()
-        assert (info["traversal_bytes"] > l2) == expect
-        assert info["prefetch_blas"] == int(expect)
+        assert info["l2_bytes"] > 0
+        assert info["prefetch_blas"] == int(info["traversal_bytes"] > info["l2_bytes"])
+        if ntri == 200:
+            assert info["prefetch_blas"] == 0  # a few KiB: below any L2
+        elif info["traversal_bytes"] <= info["l2_bytes"]:
+            pytest.skip(f"L2 of {info['l2_bytes']} bytes holds the large BVH: prefetch path not reached")
+        else:
+            assert info["prefetch_blas"] == 1
         n = 64
         o = rng.uniform(-12, 12, (n, 3))
         d = rng.normal(size=(n, 3)); d /= np.linalg.norm(d, axis=1, keepdims=True)
-        # Brute force over all triangles at once (rays x triangles), Moller-Trumbore in float64.
-        v = sc.positions[sc.triangles]
-        e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
-        P = np.cross(d[:, None, :], e2[None])
-        det = np.sum(P * e1[None], -1)
-        T = o[:, None, :] - v[None, :, 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = np.sum(T * P, -1) / det
-            Q = np.cross(T, e1[None])
-            w = np.sum(d[:, None, :] * Q, -1) / det
-            t = np.sum(Q * e2[None], -1) / det
-        t = np.where((u >= 0) & (w >= 0) & (u + w <= 1) & (t > 0), t, np.inf)
-        i_exp = np.where(np.isfinite(t.min(1)), t.argmin(1), -1)
+        i_exp = _brute_force_ids(sc, o, d)
         h = tr.intersect(o, d, 0, np.inf)
         # Seeded random rays: rounding the vertices to float32 moves an edge by ~1e-6, and none of
         # these 64 rays passes that close to an edge, so the float32 ids agree exactly too.

@@ -361,6 +361,7 @@ public:
         // and how many BLASes prefetch it (bvh.h prefetch_wanted: more than the L2 cache).
         d["traversal_bytes"] = bytes;
         d["prefetch_blas"] = prefetching;
+        d["l2_bytes"] = l2_cache_bytes();  // the threshold prefetch_wanted compares against
         return d;
     }
 

@@ -5,6 +5,10 @@
 #include <cmath>
 #include <thread>
 
+#if defined(__unix__) || defined(__APPLE__)
+#include <unistd.h>
+#endif
+
 namespace rc {
 namespace {
 
@@ -324,6 +328,17 @@ void collapse_root(const std::vector<BvhNode> &nodes, HugeVector<Node> &wide) {
 }
 
 }  // namespace
+
+size_t l2_cache_bytes() {
+    static const size_t l2 = [] {
+        long v = 0;
+#if defined(_SC_LEVEL2_CACHE_SIZE)
+        v = sysconf(_SC_LEVEL2_CACHE_SIZE);
+#endif
+        return v > 0 ? size_t(v) : size_t(1) << 20;
+    }();
+    return l2;
+}
 
 Bvh build_bvh(const std::vector<BBoxD> &boxes, const std::vector<uint8_t> &vis, int threads, bool wide8,
               double leaf_cost) {

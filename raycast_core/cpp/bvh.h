@@ -31,8 +31,9 @@
 // rule, any hit) are identical to the binary traversal.
 //
 // 8-wide layout (Bvh8Node, 256 bytes): the same collapse with up to 8 children, used instead of
-// the 4-wide one by float32 tracers when the CPU has AVX2 (cpu_has_avx2, checked at run time; the
-// extension itself is built for the x86-64 baseline, only bvh8_traverse is compiled for AVX2).
+// the 4-wide one by float32 tracers when the CPU has AVX2 and POPCNT (cpu_has_avx2, checked at run
+// time; the extension itself is built for the x86-64 baseline, only the functions marked
+// RC_TARGET_AVX2 here and in frustum.h, watertight8.h and tracer_packet.h are compiled for AVX2).
 //
 // Traversal: an interior node tests its 4 child boxes in [tmin, limit]; the nearest hit child is
 // visited next, the others are pushed far to near with their entry distances; popped entries whose
@@ -43,7 +44,6 @@
 #include <cstdint>
 #include <cstdlib>
 #include <type_traits>
-#include <unistd.h>
 #include <vector>
 
 #include "bbox.h"
@@ -119,7 +119,9 @@ struct Bvh {
     uint8_t uniform_vis = 0;  // != 0: every primitive has exactly these visibility flags
     // The leaf data the traversal prefetches (set by the tracer once its slot data is final; a
     // hint only, never dereferenced here): slot s's data starts at leaf_data + s * leaf_slot_bytes.
-    // nullptr: leaves are not prefetched (the top level, whose leaves are BLAS indices).
+    // nullptr: leaves are not prefetched (the top level, whose leaves are BLAS indices). It points
+    // into the owner's arrays: whoever copies a Bvh with its owner must set it again (nothing
+    // does: a Blas is built in place behind its shared_ptr and never changed afterwards).
     // A leaf's data is read in groups of leaf_slot_group slots (4: the float32 SoA packets).
     const char *leaf_data = nullptr;
     uint32_t leaf_slot_bytes = 0, leaf_slot_group = 1;
@@ -129,8 +131,9 @@ struct Bvh {
     size_t traversal_bytes = 0;
 };
 
-// One prefetch into all cache levels. An asm statement, not _mm_prefetch: GCC deletes loops whose
-// only effect is prefetching, so _mm_prefetch in a loop left no prefetch instruction at all.
+// One prefetch into all cache levels. An asm statement, not _mm_prefetch: with _mm_prefetch in the
+// line loop below, GCC 12 -O3 built this traversal without a single prefetch instruction (objdump;
+// the loop, whose only effect was prefetching, was deleted). A volatile asm is never deleted.
 RC_ALWAYS_INLINE void prefetch_line(const void *p) {
 #if RC_BVH_SSE && defined(__GNUC__)
     asm volatile("prefetcht0 %0" : : "m"(*static_cast<const char *>(p)));
@@ -148,24 +151,21 @@ RC_ALWAYS_INLINE void prefetch_lines(const char *p, size_t bytes) {
 }
 
 // Software prefetch of what a single-ray traversal will read when it enters child c of wide node
-// n (a node is 2 or 4 cache lines, a leaf's slot data up to 6): issued for every child whose box
+// n (a node is 2 or 4 cache lines; a float32 leaf's packets up to 6, a float64 leaf's slot
+// geometry up to 10): issued for every child whose box
 // the ray enters, as the children are ordered, so that the misses of the pushed children overlap
 // the work on the nearest one instead of stalling the ray when they are popped. perf showed the
 // incoherent rays of the 1M-triangle benchmark stalled on exactly these loads; measured there
-// (in-process A/B, 1 thread) 2.4 -> 3.1 Mrays/s, and 5.1 -> 5.8 at 100k (docs/benchmarks.md,
+// (in-process A/B, 1 thread) 2.38 -> 3.10 Mrays/s, and 4.99 -> 5.70 at 100k (docs/benchmarks.md,
 // stop 14). The packet traversal (frustum.h) does not prefetch: it measured 3 to 9 % slower with
-// it. A prefetch never faults and changes no result.
+// it. Coherent rays traced one by one pay 5 to 10 % at 100k. A prefetch never faults and changes
+// no result.
 //
 // When everything a traversal reads stays in the L2 cache the prefetches are pure overhead (1k
-// and 10k triangles: 6 to 8 % slower), so a BVH prefetches only when its wide nodes and leaf data
-// together exceed the L2 size of this CPU (sysconf; 1 MiB when it is not known): prefetch_wanted.
-inline bool prefetch_wanted(size_t bytes) {
-    static const size_t l2 = [] {
-        const long v = sysconf(_SC_LEVEL2_CACHE_SIZE);
-        return v > 0 ? size_t(v) : size_t(1) << 20;
-    }();
-    return bytes > l2;
-}
+// and 10k triangles: 9 to 10 % slower), so a BVH prefetches only when its wide nodes and leaf data
+// together exceed l2_cache_bytes(): prefetch_wanted (bvh.cpp).
+size_t l2_cache_bytes();  // sysconf(_SC_LEVEL2_CACHE_SIZE) where glibc has it, else 1 MiB; read once
+inline bool prefetch_wanted(size_t bytes) { return bytes > l2_cache_bytes(); }
 // Prefetches the children in `bits` of wide node n (prefetch_wanted decided that bvh.prefetch).
 template <int W>
 RC_ALWAYS_INLINE void prefetch_children(const Bvh &bvh, const BvhWideNode<W> *nodes, const BvhWideNode<W> &n, unsigned bits) {

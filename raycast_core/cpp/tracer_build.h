@@ -89,8 +89,10 @@ void Tracer<Real>::build_blas(Blas &B, const std::vector<BBoxD> &boxes, const st
         }
     }
 #endif
-    // What the traversal prefetches for a leaf (bvh.h prefetch_children): the float32 packets, which
-    // the common leaf test reads, else the slot geometry.
+    // What the traversal prefetches for a leaf (bvh.h prefetch_children): float32, the packets,
+    // which the watertight test reads when every primitive is visible to the query (the common
+    // case; the Moeller-Trumbore test, mixed visibility and sphere slots read slot_geom instead,
+    // and for them the prefetch is wasted); float64, the slot geometry.
 #if RC_BVH_SSE
     if constexpr (std::is_same_v<Real, float>) {
         bvh.leaf_data = reinterpret_cast<const char *>(B.packs.data());
