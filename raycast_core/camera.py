@@ -33,6 +33,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .matrix3 import rows_dot, rows_times
+
 SENSOR_FITS = ("AUTO", "HORIZONTAL", "VERTICAL")
 
 
@@ -130,14 +132,8 @@ class _CameraBase:
 
     def depth(self, points: np.ndarray) -> np.ndarray:
         """Blender's Z pass: distance along the viewing axis (perspective, orthographic).
-
-        Written out per component rather than ``rel @ forward``: a matrix product of a tile's
-        points is an OpenBLAS call, which wakes OpenBLAS's worker threads, and they then spin
-        (sched_yield) on the second core while the C++ tile that follows wants it (measured: two
-        render threads were no faster than one on 2 cores; docs/benchmarks.md)."""
-        rel = np.asarray(points, float) - self.position
-        f = self.forward
-        return rel[..., 0] * f[0] + rel[..., 1] * f[1] + rel[..., 2] * f[2]
+        ``rows_dot``, not ``rel @ forward``: no OpenBLAS call per tile (matrix3.py)."""
+        return rows_dot(np.asarray(points, float) - self.position, self.forward)
 
     @staticmethod
     def _xy(px, py, width, height):
@@ -190,8 +186,7 @@ class PerspectiveCamera(_CameraBase):
         e, c, a, b = self.image_plane()
         d = c[None, :] + x[:, None] * a[None, :] + y[:, None] * b[None, :] - e[None, :]
         d /= np.linalg.norm(d, axis=1, keepdims=True)
-        f = self.forward   # cos = d . forward, summed as cpp/camera_rays.h does (no BLAS: camera.depth)
-        cos = (d[:, 0] * f[0] + d[:, 1] * f[1]) + d[:, 2] * f[2]
+        cos = rows_dot(d, self.forward)  # summed as cpp/camera_rays.h does (matrix3.py)
         origins = np.broadcast_to(e, d.shape).copy()
         return CameraRays(origins, d, self.clip_start / cos, self.clip_end / cos)
 
@@ -286,7 +281,6 @@ class PanoramicCamera(_CameraBase):
             st = np.sin(theta)
             d_cam = np.stack([st * u / safe_r, st * v / safe_r, -np.cos(theta)], 1)
             tmax = np.where(valid, tmax, -np.inf)
-        # d = d_cam @ rot.T, written out (no BLAS call per tile: see camera.depth)
-        d = (d_cam[:, 0:1] * rot[:, 0] + d_cam[:, 1:2] * rot[:, 1]) + d_cam[:, 2:3] * rot[:, 2]
+        d = rows_times(d_cam, rot.T)  # d_cam @ rot.T without a BLAS call per tile (matrix3.py)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         return CameraRays(np.broadcast_to(eye, d.shape).copy(), d, np.full(n, float(self.clip_start)), tmax)

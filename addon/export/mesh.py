@@ -12,11 +12,9 @@ Reading (bpy 5.0.1 and 3.4.1, both via ``foreach_get``):
 
 World transform: p' = M p + t in float64; normals n' = M^-T n (row form n @ M^-1), so
 non-uniform scale keeps them perpendicular. A mirroring matrix (det < 0) flips the winding so
-counter-clockwise stays the front side. Both are written out per component (``_rows_times``),
-not as ``@``: a matrix product is an OpenBLAS call, which wakes OpenBLAS's worker threads, and
-they spin on the second core for about 0.1 s, into the render that follows (measured: a cornell
-render took 178 ms after a 1M x 3 product instead of 129-141 ms; docs/benchmarks.md). The sums
-are also the same on every CPU (BLAS kernels may or may not fuse multiply-adds).
+counter-clockwise stays the front side. Both products are ``raycast_core.matrix3.rows_times``,
+not ``@``: an OpenBLAS call would leave its worker threads spinning on the second core into the
+render that follows (matrix3.py).
 """
 from __future__ import annotations
 
@@ -24,6 +22,8 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+
+from raycast_core.matrix3 import rows_times
 
 
 @dataclass
@@ -73,19 +73,10 @@ def read_object_mesh(ob) -> MeshArrays | None:
         ob.to_mesh_clear()
 
 
-def _rows_times(rows: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """rows (N,3) @ m (3,3) in float64 without BLAS: out[:, j] = (r0 m0j + r1 m1j) + r2 m2j."""
-    r = np.asarray(rows, np.float64)
-    out = np.empty((len(r), 3))
-    for j in range(3):
-        out[:, j] = r[:, 0] * m[0, j] + r[:, 1] * m[1, j] + r[:, 2] * m[2, j]
-    return out
-
-
 def to_world(arrays: MeshArrays, matrix: np.ndarray):
     """(positions (V,3) f64, triangles (T,3) i32, corner_normals (T,3,3) or None) in world space."""
     m3 = matrix[:3, :3]
-    pos = _rows_times(arrays.positions, m3.T) + matrix[:3, 3]
+    pos = rows_times(arrays.positions, m3.T) + matrix[:3, 3]
     tris = arrays.triangles
     cn = arrays.corner_normals
     mirrored = np.linalg.det(m3) < 0
@@ -98,7 +89,7 @@ def to_world(arrays: MeshArrays, matrix: np.ndarray):
             inv = np.linalg.inv(m3)
         except np.linalg.LinAlgError:
             inv = np.linalg.pinv(m3)
-        cn = _rows_times(cn.reshape(-1, 3), inv).reshape(-1, 3, 3)
+        cn = rows_times(cn.reshape(-1, 3), inv).reshape(-1, 3, 3)
         flat = ~arrays.smooth
         if flat.any():
             p0, p1, p2 = (pos[tris[flat, k]] for k in range(3))
