@@ -358,10 +358,10 @@ public:
         d["blas_built"] = t.blas_built();
         d["blas_reused"] = t.blas_reused();
         // What the single-ray traversals read (wide nodes and leaf data, summed over the BLASes)
-        // and how many BLASes prefetch it (bvh.h prefetch_wanted: more than the L2 cache).
+        // and how many BLASes prefetch it (Bvh::set_traversal_bytes: more than the L2 cache).
         d["traversal_bytes"] = bytes;
         d["prefetch_blas"] = prefetching;
-        d["l2_bytes"] = l2_cache_bytes();  // the threshold prefetch_wanted compares against
+        d["l2_bytes"] = l2_cache_bytes();  // the threshold set_traversal_bytes compares against
         return d;
     }
 

@@ -125,10 +125,11 @@ struct Bvh {
     // A leaf's data is read in groups of leaf_slot_group slots (4: the float32 SoA packets).
     const char *leaf_data = nullptr;
     uint32_t leaf_slot_bytes = 0, leaf_slot_group = 1;
-    // Whether the single-ray traversals prefetch (prefetch_children): set by the tracer when the
-    // wide nodes and leaf data, traversal_bytes of them, outgrow the L2 cache (prefetch_wanted).
+    // Whether the single-ray traversals prefetch (prefetch_children): the wide nodes plus
+    // leaf data, traversal_bytes of them, outgrow the L2 cache. Set by set_traversal_bytes.
     bool prefetch = false;
     size_t traversal_bytes = 0;
+    void set_traversal_bytes(size_t leaf_bytes);  // after the collapse; leaf_bytes: 0 for a top level
 };
 
 // One prefetch into all cache levels. An asm statement, not _mm_prefetch: with _mm_prefetch in the
@@ -163,10 +164,13 @@ RC_ALWAYS_INLINE void prefetch_lines(const char *p, size_t bytes) {
 //
 // When everything a traversal reads stays in the L2 cache the prefetches are pure overhead (1k
 // and 10k triangles: 9 to 10 % slower), so a BVH prefetches only when its wide nodes and leaf data
-// together exceed l2_cache_bytes(): prefetch_wanted (bvh.cpp).
+// together exceed l2_cache_bytes() (Bvh::set_traversal_bytes).
 size_t l2_cache_bytes();  // sysconf(_SC_LEVEL2_CACHE_SIZE) where glibc has it, else 1 MiB; read once
-inline bool prefetch_wanted(size_t bytes) { return bytes > l2_cache_bytes(); }
-// Prefetches the children in `bits` of wide node n (prefetch_wanted decided that bvh.prefetch).
+inline void Bvh::set_traversal_bytes(size_t leaf_bytes) {
+    traversal_bytes = wide.size() * sizeof(Bvh4Node) + wide8.size() * sizeof(Bvh8Node) + leaf_bytes;
+    prefetch = traversal_bytes > l2_cache_bytes();
+}
+// Prefetches the children in `bits` of wide node n (where bvh.prefetch).
 template <int W>
 RC_ALWAYS_INLINE void prefetch_children(const Bvh &bvh, const BvhWideNode<W> *nodes, const BvhWideNode<W> &n, unsigned bits) {
     for (; bits; bits &= bits - 1) {

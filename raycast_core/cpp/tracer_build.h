@@ -104,8 +104,7 @@ void Tracer<Real>::build_blas(Blas &B, const std::vector<BBoxD> &boxes, const st
         bvh.leaf_data = reinterpret_cast<const char *>(B.slot_geom.data());
         bvh.leaf_slot_bytes = uint32_t(9 * sizeof(Real));
     }
-    bvh.traversal_bytes = bvh.wide.size() * sizeof(Bvh4Node) + bvh.wide8.size() * sizeof(Bvh8Node) + nslot * bvh.leaf_slot_bytes;
-    bvh.prefetch = prefetch_wanted(bvh.traversal_bytes);
+    bvh.set_traversal_bytes(nslot * bvh.leaf_slot_bytes);
 }
 
 template <typename Real>
@@ -205,8 +204,7 @@ void Tracer<Real>::build_two_level(const SceneView &s, const Tracer *prev) {
         tlas_ids_.push_back(uint32_t(b));
     }
     tlas_ = build_bvh(boxes, bvis, 1, std::is_same_v<Real, float> && cpu_has_avx2(), kLeafCostScalar);
-    tlas_.traversal_bytes = tlas_.wide.size() * sizeof(Bvh4Node) + tlas_.wide8.size() * sizeof(Bvh8Node);
-    tlas_.prefetch = prefetch_wanted(tlas_.traversal_bytes);
+    tlas_.set_traversal_bytes(0);
 }
 
 }  // namespace rc
