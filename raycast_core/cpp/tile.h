@@ -12,7 +12,8 @@
 //   rays:  one pass over the pixels of the extended rectangle (film.h): the pixel-centre ray at
 //          (col + 1/2, row + 1/2) of those inside the tile; with n > 1 the n samples of every
 //          pixel; rays in float64, rounded to the tracer precision (as the Python path's astype);
-//   trace: items [0, P) the centre rays, [P, P + N) the samples. n = 1: the centre rays shaded
+//   trace: items [0, P) the centre rays, [P, P + N) the samples, each traced in block order
+//          (block_order: packets of square pixel blocks; the order changes no value). n = 1: the centre rays shaded
 //          (radiance and first hit, as Tracer.shade); n > 1: the centre rays intersected with
 //          mask VIS_CAMERA for the data passes (normal face-forwarded against the float64
 //          direction, as renderer._face_forward) and the samples shaded (radiance kept as float32);
@@ -22,8 +23,10 @@
 // rays; shadow, reflection, refraction from the shader.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <chrono>
+#include <utility>
 #include <vector>
 
 #include "camera_rays.h"
@@ -74,6 +77,35 @@ struct RayBuffer {
     }
 };
 
+// The order in which the camera rays of rect's pixels are traced: blocks of bw x bh pixels, block
+// rows top to bottom and blocks left to right, the pixels of a block row by row (blocks at the
+// right and bottom edges are cut). order[j] = the row-major index (PixelRect::index) of the j-th
+// traced pixel. The kPacket consecutive rays of a packet (frustum.h) then cover a block of pixels
+// instead of a strip of one row: with 4 x 4 blocks of pixel-centre rays the packet's frustum is
+// 4 pixels wide and high instead of 16 x 1, so it enters fewer BVH nodes (docs/benchmarks.md).
+// Every ray's result depends on that ray alone, so the order changes no pixel.
+inline std::vector<uint32_t> block_order(const PixelRect &rect, int64_t bw, int64_t bh) {
+    const int64_t w = rect.width(), h = rect.height();
+    std::vector<uint32_t> order;
+    order.reserve(rect.pixels());
+    for (int64_t by = 0; by < h; by += bh)
+        for (int64_t bx = 0; bx < w; bx += bw)
+            for (int64_t y = by; y < std::min(h, by + bh); ++y)
+                for (int64_t x = bx; x < std::min(w, bx + bw); ++x) order.push_back(uint32_t(y * w + x));
+    return order;
+}
+
+// The pixel block whose rays (n samples per pixel, pixel by pixel) fill one packet: 4 x 4 at one
+// sample, 4 x 2 at two, 2 x 2 at three or four, 2 x 1 up to eight, one pixel from nine on.
+inline std::pair<int64_t, int64_t> packet_block(int n) {
+    const int pixels = (kPacket + n - 1) / n;
+    if (pixels >= 16) return {4, 4};
+    if (pixels >= 8) return {4, 2};
+    if (pixels >= 4) return {2, 2};
+    if (pixels >= 2) return {2, 1};
+    return {1, 1};
+}
+
 template <typename Real>
 void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const CameraFrame &cam, const TileJob &job,
                  int threads, bool packets, TileOutput &out) {
@@ -108,6 +140,14 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
         }
     });
     out.seconds[0] = since(t0);
+    // Trace order (block_order): centre rays by tile pixel, samples by extended-rectangle pixel.
+    const auto [cbw, cbh] = packet_block(1);
+    const std::vector<uint32_t> centre_order = block_order(tile, cbw, cbh);
+    const auto [sbw, sbh] = packet_block(job.n);
+    const std::vector<uint32_t> sample_order = multi ? block_order(ext, sbw, sbh) : std::vector<uint32_t>();
+    const size_t n_samples = n;
+    auto centre_at = [&](size_t j) { return size_t(centre_order[j]); };
+    auto sample_at = [&](size_t j) { return size_t(sample_order[j / n_samples]) * n_samples + j % n_samples; };
 
     // --- trace and shade: items [0, P) the centre rays, [P, P + N) the samples --------------------
     t0 = clock::now();
@@ -124,17 +164,22 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
             out.normal[3 * i + k] = fh.hit ? float(nrm[k]) : 0.f;
         }
     };
-    // Shades rays [b, e) of `rays`: sink(i, radiance, first hit).
-    auto shade = [&](const RayBuffer<Real> &rays, size_t b, size_t e, int w, auto &&sink) {
+    // Shades the rays at trace positions [b, e) of `rays` (item = at(position)): sink(item,
+    // radiance, first hit).
+    auto shade = [&](const RayBuffer<Real> &rays, auto &&at, size_t b, size_t e, int w, auto &&sink) {
         np[size_t(w)] += shade_camera_rays(tracer, shader, b, e, packets, plan, counts[size_t(w)],
-                                           [&](size_t i) { return rays.at(i); }, sink);
+                                           [&](size_t j) { return rays.at(at(j)); },
+                                           [&](size_t j, const Vec3<Real> &L, const FirstHit<Real> &fh) {
+                                               sink(at(j), L, fh);
+                                           });
     };
     // n > 1: the centre rays [b, e) intersected (mask VIS_CAMERA, as the shaded camera rays) for
     // the data passes only.
     auto data_passes = [&](size_t b, size_t e, int w) {
         counts[size_t(w)].camera += e - b;
-        np[size_t(w)] += intersect_batch(tracer, b, e, kVisCamera, packets, [&](size_t i) { return centre.at(i); },
-                                         [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
+        np[size_t(w)] += intersect_batch(tracer, b, e, kVisCamera, packets, [&](size_t j) { return centre.at(centre_at(j)); },
+                                         [&](size_t j, const Ray<Real> &ray, const HitRecord<Real> &rec) {
+            const size_t i = centre_at(j);
             FirstHit<Real> fh;
             SurfaceHit<Real> h;
             if (rec.prim >= 0) {
@@ -159,7 +204,7 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
     };
     parallel_for(P + N, threads, [&](size_t b, size_t e, int w) {
         if (b < P && !multi) {
-            shade(centre, b, std::min(e, P), w, [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
+            shade(centre, centre_at, b, std::min(e, P), w, [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
                 const bool clear = job.transparent && !fh.hit;
                 for (int k = 0; k < 3; ++k) out.rgba[4 * i + k] = clear ? 0.f : float(L[k]);
                 out.rgba[4 * i + 3] = job.transparent ? (fh.hit ? 1.f : 0.f) : 1.f;
@@ -172,7 +217,7 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
         // The sample values are stored as float and widened in the splat: GCC 12.2's SLP
         // vectorizer drops the rounding of double(float(x)) for two of three lanes (reproduced
         // outside this code), so the float32 rounding must not be a round trip in one expression.
-        shade(samples, std::max(b, P) - P, e - P, w, [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
+        shade(samples, sample_at, std::max(b, P) - P, e - P, w, [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
             const bool clear = job.transparent && !fh.hit;
             for (int k = 0; k < 3; ++k) values[4 * i + k] = clear ? 0.f : float(L[k]);
             values[4 * i + 3] = job.transparent ? (fh.hit ? 1.f : 0.f) : 1.f;
