@@ -356,6 +356,59 @@ def test_area_light_shadow_rays_in_packets(shape, samples):
         assert n - len(o) > 0.5 * a.counts["shadow"]
 
 
+@pytest.mark.parametrize("with_area", [False, True])
+def test_point_light_shadow_rays_in_packets(with_area):
+    """The camera hits are shaded a packet at a time and their shadow rays towards every
+    single-sample light (point, spot, sun, a 1 x 1 area light) go to occluded_batch together,
+    light by light (shade.h shade_camera_rays): radiance, passes and ray counts must be those of
+    ray by ray. A light left out of shadow_lights, a light below the floor (no ray) and, with
+    with_area, a 3 x 3 area light (traced by direct() itself) must keep their own answers; the
+    shadow rays must really go in packets (last_packet_rays counts them)."""
+    from raycast_core import Light
+    from raycast_core.plan import EffectPlan
+    b = SceneBuilder()
+    b.add_material(Material())
+    b.add_material(Material(name="mirror", kind="conductor", color=(0.9, 0.9, 0.9)))
+    b.add_material(Material(name="shiny", phong=(0.3, 0.3, 0.3), phong_exponent=20.0))
+    b.add_object("mesh")
+    v, f = uv_sphere(30)
+    b.add_mesh(v, f, material=2)
+    b.add_object("ball")
+    b.add_sphere((-1.5, 0.2, 0.3), 0.45, material=1, object_id=1)
+    b.add_object("floor")
+    b.add_plane((0, 0, -1.2), (0, 0, 1), object_id=2)
+    lights = [Light(kind="point", position=(2.0, -3.0, 2.5), radiance=(40, 40, 40)),
+              Light(kind="spot", position=(-1.0, -2.0, 3.0), direction=(0.2, 0.4, -0.9), radiance=(30, 30, 30),
+                    spot_cos_half=float(np.cos(0.45)), spot_blend=0.2),
+              Light(kind="point", position=(0.5, 0.5, -3.0), radiance=(10, 10, 10)),   # below the floor
+              Light(kind="sun", direction=(0.3, 0.2, -0.93), radiance=(1, 1, 1)),
+              Light(kind="area_rect", position=(0.3, -0.4, 3.0), direction=(0, 0, -1), u=(0.8, 0, 0), v=(0, 0.6, 0),
+                    radiance=(20, 20, 20), samples=1),
+              Light(kind="point", position=(-2.0, -1.0, 2.0), radiance=(15, 15, 15))]  # no shadow rays
+    if with_area:
+        lights.append(Light(kind="area_disk", position=(-0.5, 0.4, 2.5), direction=(0, 0, -1), u=(0.5, 0, 0),
+                            v=(0, 0.5, 0), radiance=(20, 20, 20), samples=3))
+    for light in lights:
+        b.add_light(light)
+    shadow_lights = np.ones(len(lights), bool)
+    shadow_lights[5] = False
+    tr = tracer(b.build(), precision="float32", threads=2)
+    plan = EffectPlan(shadows=True, shadow_lights=shadow_lights, reflection=True, refraction=False, max_depth=2)
+    o, d, t0, t1 = camera(256)  # fine enough that 16 neighbouring shading points make a packet
+    a, c, n = both(tr, lambda: tr.shade(o, d, t0, t1, plan))
+    for field in ("radiance", "hit", "t", "position", "normal", "object_id", "material"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(c, field), err_msg=field)
+    assert a.counts == c.counts and a.counts["reflection"] > 0
+    assert a.counts["shadow"] > 3 * a.hit.sum()                   # several lights per shading point
+    # The shadows matter: without them some pixels are brighter.
+    unshadowed = tr.shade(o, d, t0, t1, EffectPlan(shadows=False, shadow_lights=np.zeros(len(lights), bool),
+                                                   reflection=True, refraction=False, max_depth=2))
+    assert (unshadowed.radiance > a.radiance).any()
+    if packets_possible(tr):
+        # Camera rays in packets are at most len(o); the rest counted are shadow rays in packets.
+        assert n - len(o) > a.counts["shadow"] * (0.2 if with_area else 0.5)
+
+
 @pytest.mark.parametrize("tmax", [np.inf, 100.0])
 def test_packet_mixed_on_every_axis(tmax):
     """Regression (review of the mixed-sign packets): 16 rays from one point whose directions are

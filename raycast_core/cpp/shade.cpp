@@ -142,16 +142,63 @@ bool Shader<Real>::light_sample(const LightC<Real> &l, int i, int j, const Surfa
 }
 
 template <typename Real>
+bool Shader<Real>::traces_shadows_to(size_t li, const EffectPlanC &plan) const {
+    return plan.shadows && li < plan.shadow_lights.size() && plan.shadow_lights[li];
+}
+
+template <typename Real>
+bool Shader<Real>::has_single_shadow_lights(const EffectPlanC &plan) const {
+    for (size_t li = 0; li < lights_.size(); ++li)
+        if (traces_shadows_to(li, plan) && single_sample(lights_[li])) return true;
+    return false;
+}
+
+template <typename Real>
+typename Shader<Real>::Facing Shader<Real>::facing(const Vec3<Real> &d, const SurfaceHit<Real> &h) {
+    Facing f;
+    f.front = dot(d, h.ng) < 0;
+    const Real sigma = f.front ? Real(1) : Real(-1);
+    f.ngf = sigma * h.ng;
+    f.nsf = sigma * (dot(h.ns, h.ng) >= 0 ? h.ns : -h.ns);
+    return f;
+}
+
+template <typename Real>
+Vec3<Real> Shader<Real>::shadow_origin(const SurfaceHit<Real> &h, const Vec3<Real> &ngf, const EffectPlanC &plan) const {
+    const TracerOptions &opt = tracer_.options();
+    return plan.shadows ? offset_ray_origin(h.p, h.p_err, ngf, ngf, opt.offset, Real(opt.fixed_epsilon)) : h.p;
+}
+
+// The shadow rays of direct()'s loop over single-sample lights, made by the same calls in the
+// same order: a light it traces a shadow ray to (traces_shadows_to), whose sample contributes
+// (light_sample) and gives a ray (shadow_ray).
+template <typename Real>
+int Shader<Real>::single_shadow_rays(const Ray<Real> &ray, const SurfaceHit<Real> &h, const EffectPlanC &plan,
+                                     Ray<Real> *rays, uint32_t *lights) const {
+    if (materials_[size_t(h.material)].kind != kMatDiffuse) return 0;  // direct() runs for diffuse only
+    const Facing f = facing(ray.d, h);
+    const Vec3<Real> origin = shadow_origin(h, f.ngf, plan);
+    int n = 0;
+    for (size_t li = 0; li < lights_.size(); ++li) {
+        const LightC<Real> &l = lights_[li];
+        if (!traces_shadows_to(li, plan) || !single_sample(l)) continue;
+        LightSample<Real> s;
+        if (!light_sample(l, 0, 0, h, f.nsf, f.ngf, s)) continue;
+        if (!shadow_ray(origin, s.wi, l.kind == kLightSun ? nullptr : &s.q, rays[n])) continue;
+        lights[n++] = uint32_t(li);
+    }
+    return n;
+}
+
+template <typename Real>
 Vec3<Real> Shader<Real>::direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, const Vec3<Real> &nsf,
                                 const Vec3<Real> &ngf, const MaterialC<Real> &m, const EffectPlanC &plan,
-                                RayCounts &counts) const {
+                                RayCounts &counts, const int8_t *occluded_single) const {
     Vec3<Real> L(0, 0, 0);
     // Every shadow ray starts at offset_ray_origin(p, p_err, ngf, wi): a light sample only gets
     // one when ngf.wi > 0 (light_sample), so the offset side is +ngf for all of them and the
     // origin is computed once, with w = ngf.
-    const TracerOptions &opt = tracer_.options();
-    const Vec3<Real> origin =
-        plan.shadows ? offset_ray_origin(h.p, h.p_err, ngf, ngf, opt.offset, Real(opt.fixed_epsilon)) : h.p;
+    const Vec3<Real> origin = shadow_origin(h, ngf, plan);
     const Vec3<Real> diffuse = m.color * Real(1 / kPi);
     const Real phong_norm = (m.phong_exponent + Real(8)) * Real(1 / (8 * kPi));
     auto add = [&](const LightSample<Real> &s) {
@@ -164,7 +211,7 @@ Vec3<Real> Shader<Real>::direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, 
     };
     for (size_t li = 0; li < lights_.size(); ++li) {
         const LightC<Real> &l = lights_[li];
-        const bool trace = plan.shadows && li < plan.shadow_lights.size() && plan.shadow_lights[li];
+        const bool trace = traces_shadows_to(li, plan);
         const bool area = l.kind == kLightAreaRect || l.kind == kLightAreaDisk;
         const bool sun = l.kind == kLightSun;
         const int S = area ? l.samples : 1;
@@ -205,7 +252,9 @@ Vec3<Real> Shader<Real>::direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, 
                     Ray<Real> sr;
                     if (shadow_ray(origin, s.wi, sun ? nullptr : &s.q, sr)) {
                         ++counts.shadow;
-                        if (tracer_.occluded(sr, kVisShadow)) continue;
+                        // The answer for this ray when the caller traced it (single_shadow_rays).
+                        const int8_t given = occluded_single && S == 1 ? occluded_single[li] : int8_t(-1);
+                        if (given >= 0 ? given == 1 : tracer_.occluded(sr, kVisShadow)) continue;
                     }
                 }
                 add(s);
@@ -227,11 +276,17 @@ Vec3<Real> Shader<Real>::li_hit(const Ray<Real> &ray, const HitRecord<Real> &rec
     if (rec.prim < 0) return world_;
     const SurfaceHit<Real> h = tracer_.surface(ray, rec);
     if (!h.finite()) return world_;                // overflowed record: a miss, as in intersect
+    return li_surface(ray, rec, h, depth, plan, counts, first, nullptr);
+}
+
+template <typename Real>
+Vec3<Real> Shader<Real>::li_surface(const Ray<Real> &ray, const HitRecord<Real> &rec, const SurfaceHit<Real> &h,
+                                    int depth, const EffectPlanC &plan, RayCounts &counts, FirstHit<Real> *first,
+                                    const int8_t *occluded_single) const {
     const Vec3<Real> &d = ray.d;
-    const bool front = dot(d, h.ng) < 0;
-    const Real sigma = front ? Real(1) : Real(-1);
-    const Vec3<Real> ngf = sigma * h.ng;
-    const Vec3<Real> nsf = sigma * (dot(h.ns, h.ng) >= 0 ? h.ns : -h.ns);
+    const Facing f = facing(d, h);
+    const bool front = f.front;
+    const Vec3<Real> ngf = f.ngf, nsf = f.nsf;
     if (first) {
         first->hit = true;
         first->t = rec.t;
@@ -256,7 +311,7 @@ Vec3<Real> Shader<Real>::li_hit(const Ray<Real> &ray, const HitRecord<Real> &rec
     };
 
     if (m.kind == kMatDiffuse) {
-        L += direct(h, d, nsf, ngf, m, plan, counts);
+        L += direct(h, d, nsf, ngf, m, plan, counts, occluded_single);
     } else if (m.kind == kMatConductor) {
         if (plan.reflection && deeper && !all_zero(m.color)) {
             ++counts.reflection;

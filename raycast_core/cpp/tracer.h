@@ -196,6 +196,8 @@ public:
     // occluded) for every k, bit for bit, and returns true; otherwise returns false and writes
     // nothing. intersect_batch / occluded_batch (tracer_packet.h) pick the path per packet.
     bool intersect_packet(const Ray<Real> *rays, unsigned mask, HitRecord<Real> *out) const;
+    // Whether the packet path can apply at all: float32, the watertight test, 8-wide BVHs (AVX2).
+    bool packets_apply() const;
     bool occluded_packet(const Ray<Real> *rays, unsigned mask, bool *out) const;
 
     // Surface record of a hit (rec.prim >= 0).

@@ -102,17 +102,28 @@ RC_TARGET_AVX2 uint32_t Tracer<Real>::leaf_packet_avx2(const Blas &B, uint32_t f
 }
 #endif
 
-// Common to both packet queries: the tracer qualifies (see the file comment) and make_packet
-// accepts the rays (the origin spread is judged against the scene's root box).
+template <typename Real>
+bool Tracer<Real>::packets_apply() const {
+#if RC_BVH_AVX2
+    if constexpr (std::is_same_v<Real, float>) {
+        if (opt_.triangle_test != TriangleTest::watertight) return false;
+        const Bvh &top = two_level_ ? tlas_ : blases_[0]->bvh;
+        return !top.wide8.empty() && !top.nodes.empty();
+    }
+#endif
+    return false;
+}
+
+// Common to both packet queries: the tracer qualifies (packets_apply) and make_packet accepts the
+// rays (the origin spread is judged against the scene's root box).
 template <typename Real>
 template <int K>
 bool Tracer<Real>::packet_setup(const Ray<Real> *rays, unsigned mask, Packet<K> &P) const {
 #if RC_BVH_AVX2
     if constexpr (std::is_same_v<Real, float>) {
         (void)mask;
-        if (opt_.triangle_test != TriangleTest::watertight) return false;
+        if (!packets_apply()) return false;
         const Bvh &top = two_level_ ? tlas_ : blases_[0]->bvh;
-        if (top.wide8.empty() || top.nodes.empty()) return false;
         const BBoxF &root = top.nodes[0].box;
         const float extent = std::max({root.hi[0] - root.lo[0], root.hi[1] - root.lo[1], root.hi[2] - root.lo[2]});
         return make_packet(rays, extent, P);
