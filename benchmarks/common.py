@@ -123,16 +123,47 @@ def mesh_scene(n_triangles: int):
     return b.build(), v, f
 
 
-def ray_batches(res: int, seed: int = 0) -> dict:
+def block_order(res: int, block: int = 4) -> np.ndarray:
+    """Permutation of a res x res image's row-major pixels into block x block squares (block rows
+    top to bottom, blocks left to right, row-major inside a block): the order in which the
+    renderer traces a tile's camera rays (cpp/tile.h block_order)."""
+    r, c = np.divmod(np.arange(res * res), res)
+    key = ((r // block) * ((res + block - 1) // block) + c // block) * block * block + (r % block) * block + c % block
+    return np.argsort(key, kind="stable")
+
+
+def ray_batches(res: int, seed: int = 0, blocks: bool = False) -> dict:
     """Float32 ray batches on the unit sphere scene: name -> (o, d, tmin, tmax).
 
     primary: camera_rays(res); shadow: from the primary hit points (offset outwards by 1e-3) to a
     point light at (2, -3, 2), tmax = distance; reflection: mirror direction at the primary hit
     points (offset outwards) - they leave a convex sphere, so most miss after a short traversal;
     incoherent: random origins in the [-1.5, 1.5]^3 box towards random directions.
+    blocks: also "primary 4x4" and "shadow 4x4", the same rays with the pixels in 4 x 4 blocks
+    (block_order; the shadow rays follow their pixels), as the renderer issues them.
     """
     o, d, t0, t1 = camera_rays(res)
+    out = _batches(o, d, t0, t1)
+    rng = np.random.default_rng(seed)
     n = len(o)
+    io = rng.uniform(-1.5, 1.5, (n, 3))
+    idr = rng.normal(size=(n, 3))
+    idr /= np.linalg.norm(idr, axis=1, keepdims=True)
+    out["incoherent"] = _f32(io, idr, np.zeros(n), np.full(n, np.inf))
+    if blocks:
+        idx = block_order(res)
+        b = _batches(o[idx], d[idx], t0[idx], t1[idx])
+        out["primary 4x4"] = b["primary"]
+        out["shadow 4x4"] = b["shadow"]
+    return out
+
+
+def _f32(*a):
+    return tuple(np.ascontiguousarray(x, np.float32) for x in a)
+
+
+def _batches(o, d, t0, t1) -> dict:
+    """primary, shadow and reflection batches of ray_batches from the camera rays, in their order."""
     # Analytic hit points on the unit sphere (the mesh is inscribed, close enough for batches).
     b = np.einsum("ij,ij->i", o, d)
     c = np.einsum("ij,ij->i", o, o) - 1.0
@@ -148,17 +179,11 @@ def ray_batches(res: int, seed: int = 0) -> dict:
     dist = np.linalg.norm(sd, axis=1)
     sd /= dist[:, None]
     rd = d[hit] - 2 * np.einsum("ij,ij->i", d[hit], nh)[:, None] * nh
-    rng = np.random.default_rng(seed)
-    io = rng.uniform(-1.5, 1.5, (n, 3))
-    idr = rng.normal(size=(n, 3))
-    idr /= np.linalg.norm(idr, axis=1, keepdims=True)
-    f32 = lambda *a: tuple(np.ascontiguousarray(x, np.float32) for x in a)  # noqa: E731
     m = len(p)
     return {
-        "primary": f32(o, d, t0, t1),
-        "shadow": f32(p, sd, np.zeros(m), dist),
-        "reflection": f32(p, rd, np.zeros(m), np.full(m, np.inf)),
-        "incoherent": f32(io, idr, np.zeros(n), np.full(n, np.inf)),
+        "primary": _f32(o, d, t0, t1),
+        "shadow": _f32(p, sd, np.zeros(m), dist),
+        "reflection": _f32(p, rd, np.zeros(m), np.full(m, np.inf)),
     }
 
 

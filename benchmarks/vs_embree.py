@@ -1,7 +1,9 @@
 """Our C++ core vs Embree (embreex, robust mode): BVH build and float32 ray throughput.
 
 Same UV-sphere meshes (1k .. 1M triangles) in both, the same float32 ray batches (common.ray_batches:
-primary, shadow to a point light, reflection, incoherent), 1 and 2 threads, best of N. Closest-hit
+primary, shadow to a point light, reflection, incoherent; and "primary 4x4" / "shadow 4x4", the
+same primary and shadow rays with the pixels in 4 x 4 blocks, the order in which our renderer
+issues a tile's camera rays), 1 and 2 threads, best of N. Closest-hit
 batches are timed twice on each side: ids (ours `intersect_ids`: t and prim_id; Embree `run()`:
 primID) and full record (ours `intersect`; Embree `run(output=1)`: tfar, u, v, Ng, ids). Ours is
 timed with coherent packets (the default; the share of rays traced in packets is printed) and
@@ -130,7 +132,7 @@ def main(argv=None) -> int:
     print(f"machine: {machine()}")
     if not have_embree:
         print("embreex not installed: only our numbers are printed (pip install embreex)")
-    batches = ray_batches(res)
+    batches = ray_batches(res, blocks=True)
     build_rows, trace_rows = [], []
     for size in sizes:
         scene, v, f = mesh_scene(size)
@@ -144,7 +146,7 @@ def main(argv=None) -> int:
         emb = EmbreeRunner(v, f) if have_embree else None
         pools = {th: EmbreePool(v, f, th) for th in args.threads if th > 1} if have_embree else {}
         for name, (o, d, t0, t1) in batches.items():
-            occl = name == "shadow"
+            occl = name.startswith("shadow")
             n = len(o)
             for th in args.threads:
                 tracer.threads = th
