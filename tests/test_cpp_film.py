@@ -177,6 +177,65 @@ def test_thread_count_and_packets_do_not_change_the_tile():
     assert a.counts == b.counts
 
 
+def _mesh_and_lights_scene():
+    """A diffuse mesh ball, a mirror wall of triangles and a glass sphere under four single-sample
+    lights (point, spot, sun, 1 x 1 area): the rays render_tile gathers into packets."""
+    g = np.linspace(-3.0, 3.0, 13)
+    gx, gz = np.meshgrid(g, g)
+    wall = np.stack([gx.ravel(), 2.5 + 0.2 * gx.ravel(), gz.ravel()], 1)
+    q = (np.arange(12)[:, None] * 13 + np.arange(12)[None, :]).ravel()
+    th, ph = np.meshgrid(np.linspace(0.1, np.pi - 0.1, 12), np.linspace(0, 2 * np.pi, 24, endpoint=False),
+                         indexing="ij")
+    ball = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], -1).reshape(-1, 3) * 0.8
+    i, j = np.meshgrid(np.arange(11), np.arange(24), indexing="ij")
+    a, b = (i * 24 + j).ravel(), (i * 24 + (j + 1) % 24).ravel()
+    b_ = rc.SceneBuilder()
+    b_.add_material(rc.Material())
+    mirror = b_.add_material(rc.Material("mirror", "conductor", (0.9, 0.9, 0.9)))
+    glass = b_.add_material(rc.Material("glass", "dielectric", (1.0, 1.0, 1.0), ior=1.5))
+    b_.add_object("ball")
+    ball_faces = np.concatenate([np.stack([a, a + 24, b], 1), np.stack([b, a + 24, b + 24], 1)])
+    b_.add_mesh(ball + (-0.6, 0.4, 0.8), ball_faces)
+    b_.add_object("wall")
+    b_.add_mesh(wall, np.concatenate([np.stack([q, q + 1, q + 14], 1), np.stack([q, q + 14, q + 13], 1)]),
+                material=mirror, object_id=1)
+    b_.add_sphere((1.0, -0.5, 0.7), 0.6, glass, b_.add_object("glass"))
+    b_.add_light(rc.Light("point", position=(2.0, -2.0, 4.0), radiance=(30.0, 30.0, 30.0)))
+    b_.add_light(rc.Light("spot", position=(-2.0, -2.0, 3.0), direction=(0.4, 0.4, -0.8), radiance=(20.0, 20.0, 20.0),
+                          spot_cos_half=0.9, spot_blend=0.3))
+    b_.add_light(rc.Light("sun", direction=(0.3, 0.2, -0.93), radiance=(1.0, 1.0, 1.0)))
+    b_.add_light(rc.Light("area_rect", position=(0.0, -1.0, 4.0), direction=(0.0, 0.0, -1.0), u=(0.5, 0, 0),
+                          v=(0, 0.5, 0), radiance=(10.0, 10.0, 10.0), samples=1))
+    b_.set_world((0.05, 0.08, 0.12))
+    return b_.build()
+
+
+@pytest.mark.parametrize("samples", [1, 3])
+def test_packets_of_shadow_and_mirror_rays_do_not_change_the_tile(samples):
+    """render_tile with the rays of camera hits in packets (camera_shading.h: shadow rays towards
+    four single-sample lights, mirror rays off a triangle wall) against ray by ray, on tiles whose
+    sides are not multiples of the 4-pixel block (cut blocks, sample chunks after an odd pixel
+    count): every pass and count bit-identical, and packets really used for more than camera rays."""
+    scene = _mesh_and_lights_scene()
+    cam = rc.PerspectiveCamera(world_from_camera=demo_scenes.look_at((0.0, -6.0, 2.5), (0.0, 0.5, 0.8)), width=62,
+                               height=38, lens=30.0)
+    s = rc.RenderSettings(samples=samples, max_depth=3)
+    plan = rc.plan_effects(scene, s)
+    assert plan.shadows and plan.reflection and plan.refraction
+    t = CppTracer(scene, s)
+    for rect in ((0, 0, 62, 38), (3, 5, 40, 26)):
+        t.threads, t.packets = 2, True
+        a = t.render_tile(camera_frame(cam), rect, plan, s)
+        n_packets = t.last_packet_rays
+        t.threads, t.packets = 1, False
+        b = t.render_tile(camera_frame(cam), rect, plan, s)
+        for x, y in zip(a[:6], b[:6]):
+            assert np.array_equal(x, y)
+        assert a.counts == b.counts and a.counts["shadow"] > 0 and a.counts["reflection"] > 0
+        if t.bvh_info()["node_width"] == 8:   # the packet path applies (AVX2)
+            assert n_packets > a.counts["camera"]
+
+
 def test_panoramic_camera_keeps_the_numpy_path(spy):
     scene, _ = demo_scenes.whitted_scene(8, 4)
     cam = rc.PanoramicCamera(width=24, height=12, world_from_camera=demo_scenes.look_at((0, -7, 3.2), (0, 0, 0.8)))

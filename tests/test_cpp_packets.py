@@ -409,6 +409,50 @@ def test_point_light_shadow_rays_in_packets(with_area):
         assert n - len(o) > a.counts["shadow"] * (0.2 if with_area else 0.5)
 
 
+@pytest.mark.parametrize("lights", [False, True])
+def test_camera_hits_reflection_and_refraction_rays_in_packets(lights):
+    """The reflection and refraction rays of a packet's camera hits are intersected together,
+    kind by kind (shade.h shade_camera_rays): radiance, passes and ray counts must be those of ray
+    by ray, over a mirror wall (a triangle grid), a glass mesh and a diffuse mesh, with max_depth
+    3 (deeper bounces are shaded ray by ray), and the reflection rays must really go in packets."""
+    from raycast_core import Light
+    from raycast_core.plan import EffectPlan
+    b = SceneBuilder()
+    b.add_material(Material())
+    b.add_material(Material(name="mirror", kind="conductor", color=(0.9, 0.8, 0.7)))
+    b.add_material(Material(name="glass", kind="dielectric", ior=1.5, color=(1, 1, 1)))
+    g = np.linspace(-2.5, 2.5, 21)
+    gx, gz = np.meshgrid(g, g)
+    wall = np.stack([gx.ravel(), 2.0 + 0.2 * gx.ravel(), gz.ravel()], 1)
+    q = (np.arange(20)[:, None] * 21 + np.arange(20)[None, :]).ravel()
+    b.add_object("mirror wall")
+    b.add_mesh(wall, np.concatenate([np.stack([q, q + 1, q + 22], 1), np.stack([q, q + 22, q + 21], 1)]), material=1)
+    v, f = uv_sphere(20)
+    b.add_object("glass ball")
+    b.add_mesh(v * 0.5 + (0.8, -0.5, 0.2), f, material=2, object_id=1)
+    b.add_object("diffuse ball")
+    b.add_mesh(v * 0.6 + (-0.7, 0.3, 0.0), f, object_id=2)
+    b.add_object("floor")
+    b.add_plane((0, 0, -1.2), (0, 0, 1), object_id=3)
+    if lights:
+        b.add_light(Light(kind="point", position=(2.0, -3.0, 2.5), radiance=(40, 40, 40)))
+    tr = tracer(b.build(), precision="float32", threads=2)
+    plan = EffectPlan(shadows=lights, shadow_lights=np.full(int(lights), True), reflection=True, refraction=True,
+                      max_depth=3)
+    # In 4 x 4 pixel blocks, as render_tile traces them: neighbouring mirror points then start
+    # reflection rays close enough together to make packets.
+    r, col = np.divmod(np.arange(128 * 128), 128)
+    order = np.argsort(((r // 4) * 32 + col // 4) * 16 + (r % 4) * 4 + col % 4, kind="stable")
+    o, d, t0, t1 = (x[order] for x in camera(128))
+    a, c, n = both(tr, lambda: tr.shade(o, d, t0, t1, plan))
+    for field in ("radiance", "hit", "t", "position", "normal", "object_id", "material"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(c, field), err_msg=field)
+    assert a.counts == c.counts and a.counts["reflection"] > 0.2 * len(o) and a.counts["refraction"] > 0
+    if packets_possible(tr) and not lights:
+        # No shadow rays: what the count holds beyond the camera rays are secondary rays.
+        assert n - len(o) > 0.5 * a.counts["reflection"]
+
+
 @pytest.mark.parametrize("tmax", [np.inf, 100.0])
 def test_packet_mixed_on_every_axis(tmax):
     """Regression (review of the mixed-sign packets): 16 rays from one point whose directions are

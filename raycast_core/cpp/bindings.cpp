@@ -17,10 +17,12 @@
 //                                          record (for shadow-type queries and benchmarks)
 //   .occluded(o, d, tmin, tmax, mask) -> (N,) bool
 //   .packets (bool, read/write, default True): coherent packets in the three queries above and
-//                                          in shade / render_tile (camera rays, area-light
-//                                          shadow rays; tracer_packet.h; results identical
-//                                          either way);
-//   .last_packet_rays (int): rays the last of those calls traced in packets (camera + shadow)
+//                                          in shade / render_tile (camera rays; the shadow,
+//                                          reflection and refraction rays of camera hits;
+//                                          area-light shadow rays; tracer_packet.h, shade.h;
+//                                          results identical either way);
+//   .last_packet_rays (int): rays the last of those calls traced in packets (camera + shadow +
+//                                          the camera hits' reflection / refraction rays)
 //   .shade(o, d, tmin, tmax, shadows, shadow_lights, reflection, refraction, max_depth)
 //        -> (radiance, hit, t, position, normal, object_id, material, counts dict)
 //   .render_tile(camera, x0, y0, x1, y1, samples, seed, filter_kind, filter_width, transparent,
@@ -39,6 +41,7 @@
 #include <memory>
 #include <string>
 
+#include "camera_shading.h"
 #include "shade.h"
 #include "threads.h"
 #include "tile.h"
@@ -281,7 +284,7 @@ public:
         }
         RayCounts total;
         for (const RayCounts &c : counts) total += c;
-        last_packet_rays_ = sum(np) + total.shadow_in_packets;
+        last_packet_rays_ = sum(np) + total.shadow_in_packets + total.secondary_in_packets;
         return nb::make_tuple(to_numpy(rad, {n, 3}), to_numpy(hit, {n}), to_numpy(t, {n}), to_numpy(pos, {n, 3}),
                               to_numpy(nrm, {n, 3}), to_numpy(obj, {n}), to_numpy(mat, {n}), counts_dict(total));
     }

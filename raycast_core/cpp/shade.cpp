@@ -73,6 +73,10 @@ Shader<Real>::Shader(const Tracer<Real> &tracer, const ShadeView &v) : tracer_(t
         l.area = l.kind == kLightAreaDisk ? Real(kPi) * uv : Real(4) * uv;
     }
     world_ = load3<Real>(v.world_color);
+    std::vector<uint8_t> secondary(materials_.size());
+    for (size_t i = 0; i < materials_.size(); ++i) secondary[i] = materials_[i].kind != kMatDiffuse;
+    for (size_t id = 0; id < tracer.num_triangles() && !secondary_from_triangles_; ++id)
+        secondary_from_triangles_ = secondary[size_t(tracer.material_of(int32_t(id)))];
 }
 
 // Shadow ray from the offset origin o towards the light sample q (nullptr: the sun, direction
@@ -147,10 +151,10 @@ bool Shader<Real>::traces_shadows_to(size_t li, const EffectPlanC &plan) const {
 }
 
 template <typename Real>
-bool Shader<Real>::has_single_shadow_lights(const EffectPlanC &plan) const {
-    for (size_t li = 0; li < lights_.size(); ++li)
-        if (traces_shadows_to(li, plan) && single_sample(lights_[li])) return true;
-    return false;
+size_t Shader<Real>::num_single_shadow_lights(const EffectPlanC &plan) const {
+    size_t n = 0;
+    for (size_t li = 0; li < lights_.size(); ++li) n += traces_shadows_to(li, plan) && single_sample(lights_[li]);
+    return n;
 }
 
 template <typename Real>
@@ -164,7 +168,8 @@ typename Shader<Real>::Facing Shader<Real>::facing(const Vec3<Real> &d, const Su
 }
 
 template <typename Real>
-Vec3<Real> Shader<Real>::shadow_origin(const SurfaceHit<Real> &h, const Vec3<Real> &ngf, const EffectPlanC &plan) const {
+Vec3<Real> Shader<Real>::shadow_origin(const SurfaceHit<Real> &h, const Vec3<Real> &ngf,
+                                       const EffectPlanC &plan) const {
     const TracerOptions &opt = tracer_.options();
     return plan.shadows ? offset_ray_origin(h.p, h.p_err, ngf, ngf, opt.offset, Real(opt.fixed_epsilon)) : h.p;
 }
@@ -276,16 +281,15 @@ Vec3<Real> Shader<Real>::li_hit(const Ray<Real> &ray, const HitRecord<Real> &rec
     if (rec.prim < 0) return world_;
     const SurfaceHit<Real> h = tracer_.surface(ray, rec);
     if (!h.finite()) return world_;                // overflowed record: a miss, as in intersect
-    return li_surface(ray, rec, h, depth, plan, counts, first, nullptr);
+    return li_surface(ray, rec, h, depth, plan, counts, first, nullptr, nullptr);
 }
 
 template <typename Real>
 Vec3<Real> Shader<Real>::li_surface(const Ray<Real> &ray, const HitRecord<Real> &rec, const SurfaceHit<Real> &h,
                                     int depth, const EffectPlanC &plan, RayCounts &counts, FirstHit<Real> *first,
-                                    const int8_t *occluded_single) const {
+                                    const int8_t *occluded_single, const HitRecord<Real> *given_secondary) const {
     const Vec3<Real> &d = ray.d;
     const Facing f = facing(d, h);
-    const bool front = f.front;
     const Vec3<Real> ngf = f.ngf, nsf = f.nsf;
     if (first) {
         first->hit = true;
@@ -297,29 +301,55 @@ Vec3<Real> Shader<Real>::li_surface(const Ray<Real> &ray, const HitRecord<Real> 
     }
     const MaterialC<Real> &m = materials_[size_t(h.material)];
     Vec3<Real> L = m.emission;
-    const bool deeper = depth + 1 <= plan.max_depth;
+    if (m.kind == kMatDiffuse) return L + direct(h, d, nsf, ngf, m, plan, counts, occluded_single);
+    SecondaryRay<Real> sec[2];
+    const int n = secondary_rays(ray, h, f, depth, plan, sec);
+    for (int k = 0; k < n; ++k) {
+        if (sec[k].mask == kVisReflection) ++counts.reflection;
+        else ++counts.refraction;
+        const Vec3<Real> Li = given_secondary ? li_hit(sec[k].ray, given_secondary[k], depth + 1, plan, counts, nullptr)
+                                              : li(sec[k].ray, depth + 1, sec[k].mask, plan, counts, nullptr);
+        L += sec[k].weight * Li;
+    }
+    return L;
+}
+
+// Conductor: the mirror ray weighted by color. Dielectric: the Fresnel-weighted mirror ray and
+// the refracted ray weighted by (1 - F) color (none under total internal reflection). Each needs
+// depth + 1 <= max_depth, its effect in the plan and a weight that is not all zero.
+template <typename Real>
+int Shader<Real>::secondary_rays(const Ray<Real> &ray, const SurfaceHit<Real> &h, int depth, const EffectPlanC &plan,
+                                 SecondaryRay<Real> out[2]) const {
+    return secondary_rays(ray, h, facing(ray.d, h), depth, plan, out);
+}
+
+template <typename Real>
+int Shader<Real>::secondary_rays(const Ray<Real> &ray, const SurfaceHit<Real> &h, const Facing &f, int depth,
+                                 const EffectPlanC &plan, SecondaryRay<Real> out[2]) const {
+    const MaterialC<Real> &m = materials_[size_t(h.material)];
+    if (m.kind == kMatDiffuse || depth + 1 > plan.max_depth) return 0;
+    const Vec3<Real> &d = ray.d;
+    const Vec3<Real> &ngf = f.ngf, &nsf = f.nsf;
     const TracerOptions &opt = tracer_.options();
     const Real eps = Real(opt.fixed_epsilon);
+    int n = 0;
     // side: the direction whose sign against ngf picks the offset side (refraction: always -ngf).
-    auto trace_child = [&](const Vec3<Real> &w, const Vec3<Real> &side, unsigned child_mask) {
-        Ray<Real> c;
-        c.o = offset_ray_origin(h.p, h.p_err, ngf, side, opt.offset, eps);
-        c.d = w;
-        c.tmin = 0;
-        c.tmax = std::numeric_limits<Real>::infinity();
-        return li(c, depth + 1, child_mask, plan, counts, nullptr);
+    auto child = [&](const Vec3<Real> &w, const Vec3<Real> &side, unsigned mask, const Vec3<Real> &weight) {
+        SecondaryRay<Real> &c = out[n++];
+        c.ray.o = offset_ray_origin(h.p, h.p_err, ngf, side, opt.offset, eps);
+        c.ray.d = w;
+        c.ray.tmin = 0;
+        c.ray.tmax = std::numeric_limits<Real>::infinity();
+        c.mask = mask;
+        c.weight = weight;
     };
-
-    if (m.kind == kMatDiffuse) {
-        L += direct(h, d, nsf, ngf, m, plan, counts, occluded_single);
-    } else if (m.kind == kMatConductor) {
-        if (plan.reflection && deeper && !all_zero(m.color)) {
-            ++counts.reflection;
+    if (m.kind == kMatConductor) {
+        if (plan.reflection && !all_zero(m.color)) {
             const Vec3<Real> rdir = reflect_dir(d, nsf, ngf);
-            L += m.color * trace_child(rdir, rdir, kVisReflection);
+            child(rdir, rdir, kVisReflection, m.color);
         }
     } else if (m.kind == kMatDielectric) {
-        const Real eta = front ? Real(1) / m.ior : m.ior;
+        const Real eta = f.front ? Real(1) / m.ior : m.ior;
         const Real cos_i = std::min(std::max(-dot(d, nsf), Real(0)), Real(1));
         const Real sin2_t = eta * eta * (Real(1) - cos_i * cos_i);
         const bool tir = sin2_t >= 1;
@@ -330,19 +360,17 @@ Vec3<Real> Shader<Real>::li_surface(const Ray<Real> &ray, const HitRecord<Real> 
             const Real rp = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
             F = (rs * rs + rp * rp) * Real(0.5);
         }
-        if (plan.reflection && deeper && F > 0) {
-            ++counts.reflection;
+        if (plan.reflection && F > 0) {
             const Vec3<Real> rdir = reflect_dir(d, nsf, ngf);
-            L += F * trace_child(rdir, rdir, kVisReflection);
+            child(rdir, rdir, kVisReflection, Vec3<Real>(F, F, F));  // F * v == (F, F, F) * v exactly
         }
         const Vec3<Real> tint = (Real(1) - F) * m.color;
-        if (plan.refraction && !tir && deeper && !all_zero(tint)) {
+        if (plan.refraction && !tir && !all_zero(tint)) {
             const Vec3<Real> wt = normalize(eta * d + (eta * cos_i - cos_t) * nsf);
-            ++counts.refraction;
-            L += tint * trace_child(wt, -ngf, kVisTransmission);
+            child(wt, -ngf, kVisTransmission, tint);
         }
     }
-    return L;
+    return n;
 }
 
 template class Shader<float>;

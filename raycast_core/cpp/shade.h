@@ -1,8 +1,8 @@
 // shade.h - the Whitted integrator of docs/core-api.md ("Whitted shading"), in the tracer precision.
 //
 // One camera ray at a time, recursively (depth 0 = camera ray, children need depth + 1 <=
-// plan.max_depth and a weight that is not all zero; shade_camera_rays, below, traces the shadow
-// rays of kPacket camera hits together where packets apply, with the same results). Ray masks: camera VIS_CAMERA, reflection
+// plan.max_depth and a weight that is not all zero; camera_shading.h traces the rays of kPacket
+// camera hits together where packets apply, with the same results). Ray masks: camera VIS_CAMERA, reflection
 // VIS_REFLECTION, refraction VIS_TRANSMISSION, shadow VIS_SHADOW. Secondary rays start at
 // offset_ray_origin(p, p_err, ngf, w) (offset.h) with tmin = 0; reflection/refraction rays have
 // tmax = inf; shadow rays go from the offset origin o to the light sample q: direction
@@ -59,10 +59,12 @@ struct EffectPlanC {
 
 struct alignas(64) RayCounts {  // one cache line: per-worker counters must not share one (false sharing)
     uint64_t camera = 0, shadow = 0, reflection = 0, refraction = 0;
-    uint64_t shadow_in_packets = 0;  // of the shadow rays, those traced in packets (a statistic)
+    uint64_t shadow_in_packets = 0;     // of the shadow rays, those traced in packets (a statistic)
+    uint64_t secondary_in_packets = 0;  // of the reflection and refraction rays, likewise
     RayCounts &operator+=(const RayCounts &o) {
         camera += o.camera; shadow += o.shadow; reflection += o.reflection; refraction += o.refraction;
         shadow_in_packets += o.shadow_in_packets;
+        secondary_in_packets += o.secondary_in_packets;
         return *this;
     }
 };
@@ -100,6 +102,15 @@ struct LightSample {
     bool traced = false;
 };
 
+// A reflection or refraction ray of a shading point: the ray, its visibility mask
+// (kVisReflection / kVisTransmission) and the weight its radiance is multiplied by.
+template <typename Real>
+struct SecondaryRay {
+    Ray<Real> ray;
+    unsigned mask = 0;
+    Vec3<Real> weight;
+};
+
 // Area-light samples gathered per occluded_batch call (direct()): four packets.
 constexpr int kShadowChunk = 4 * kPacket;
 
@@ -116,20 +127,28 @@ public:
     Vec3<Real> li_hit(const Ray<Real> &ray, const HitRecord<Real> &rec, int depth, const EffectPlanC &plan,
                       RayCounts &counts, FirstHit<Real> *first) const;
 
-    // Point-light shadow rays in packets (shade_camera_rays). A light with one sample (point,
+    // The rays of camera hits in packets (camera_shading.h). A light with one sample (point,
     // spot, sun, or an area light of 1 x 1) gets one shadow ray per shading point.
-    // has_single_shadow_lights: the plan traces shadow rays to at least one such light.
     // single_shadow_rays: the shadow rays direct() would trace from the finite surface h of a
     // hit of `ray`, towards the single-sample lights, in light order (rays[k] towards light
-    // lights[k]); returns their number, at most num_lights(). li_surface: li_hit for that
-    // surface, with occluded_single[li] (1 occluded, 0 not, -1 not given) the answer of light
-    // li's shadow ray where given, so that direct() does not trace it again; nullptr: none given.
-    bool has_single_shadow_lights(const EffectPlanC &plan) const;
+    // lights[k]); returns their number, at most num_lights().
+    // secondary_rays: the reflection / refraction rays li_surface traces from h at `depth`, in
+    // the order it adds their radiance (at most 2; none for diffuse surfaces).
+    // li_surface: li_hit for that surface, given where not nullptr: occluded_single[li] (1
+    // occluded, 0 not, -1 not given) the answer of light li's shadow ray, so that direct() does
+    // not trace it again, and given_secondary[k] the closest hit of secondary ray k.
+    // num_single_shadow_lights: how many single-sample lights the plan traces shadow rays to.
+    // secondary_from_triangles: whether a triangle has a material that starts reflection or
+    // refraction rays (conductor, dielectric).
+    size_t num_single_shadow_lights(const EffectPlanC &plan) const;
+    bool secondary_from_triangles() const { return secondary_from_triangles_; }
     int single_shadow_rays(const Ray<Real> &ray, const SurfaceHit<Real> &h, const EffectPlanC &plan, Ray<Real> *rays,
                            uint32_t *lights) const;
+    int secondary_rays(const Ray<Real> &ray, const SurfaceHit<Real> &h, int depth, const EffectPlanC &plan,
+                       SecondaryRay<Real> out[2]) const;
     Vec3<Real> li_surface(const Ray<Real> &ray, const HitRecord<Real> &rec, const SurfaceHit<Real> &h, int depth,
                           const EffectPlanC &plan, RayCounts &counts, FirstHit<Real> *first,
-                          const int8_t *occluded_single) const;
+                          const int8_t *occluded_single, const HitRecord<Real> *given_secondary) const;
 
     size_t num_lights() const { return lights_.size(); }
 
@@ -140,6 +159,8 @@ private:
         Vec3<Real> ngf, nsf;
     };
     static Facing facing(const Vec3<Real> &d, const SurfaceHit<Real> &h);
+    int secondary_rays(const Ray<Real> &ray, const SurfaceHit<Real> &h, const Facing &f, int depth,
+                       const EffectPlanC &plan, SecondaryRay<Real> out[2]) const;
     static bool single_sample(const LightC<Real> &l) {
         return !(l.kind == kLightAreaRect || l.kind == kLightAreaDisk) || l.samples == 1;
     }
@@ -156,98 +177,10 @@ private:
     std::vector<MaterialC<Real>> materials_;
     std::vector<LightC<Real>> lights_;
     Vec3<Real> world_;
+    bool secondary_from_triangles_ = false;
 };
 
 extern template class Shader<float>;
 extern template class Shader<double>;
-
-// Camera rays [b, e), ray_at(i) -> Ray: traced with mask VIS_CAMERA (in packets where they apply,
-// tracer_packet.h) and shaded from depth 0; sink(i, radiance, first hit) per ray, in index order.
-// Counts the camera rays (and the shader's secondary rays) into counts; returns the camera rays
-// traced in packets.
-// With packets (where they can apply: Tracer::packets_apply) and shadow rays to single-sample
-// lights (point, spot, sun), the camera hits are shaded kPacket at a time: their shadow rays
-// (Shader::single_shadow_rays) are traced together, light by light, by occluded_batch, in
-// packets where the packet path applies, and the shading
-// takes those answers (li_surface). occluded_batch answers as ray by ray, so the radiance and
-// the counts are those of li_hit, bit for bit; shadow_in_packets counts the packet rays.
-template <typename Real, typename RayAt, typename Sink>
-size_t shade_camera_rays(const Tracer<Real> &tracer, const Shader<Real> &shader, size_t b, size_t e, bool packets,
-                         const EffectPlanC &plan, RayCounts &counts, RayAt &&ray_at, Sink &&sink) {
-    if (!packets || !tracer.packets_apply() || !shader.has_single_shadow_lights(plan))
-        return intersect_batch(tracer, b, e, kVisCamera, packets, ray_at,
-                               [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
-            FirstHit<Real> fh;
-            ++counts.camera;
-            const Vec3<Real> L = shader.li_hit(ray, rec, 0, plan, counts, &fh);
-            sink(i, L, fh);
-        });
-    const size_t NL = shader.num_lights();
-    struct Pending {
-        size_t i;
-        Ray<Real> ray;
-        HitRecord<Real> rec;
-        SurfaceHit<Real> h;
-        bool surface;  // rec hit and h is finite
-    };
-    Pending pend[kPacket];
-    std::vector<Ray<Real>> shadow(kPacket * NL);
-    std::vector<uint32_t> light(kPacket * NL);
-    std::vector<int8_t> occluded(kPacket * NL);  // per pending camera ray, per light
-    std::vector<int> owner(kPacket * NL);       // the pending camera ray of each shadow ray
-    std::vector<uint32_t> by_light(kPacket * NL), per_light(NL + 1);
-    bool occ[kPacket * 4];
-    int n = 0;
-    auto flush = [&]() {
-        size_t total = 0;
-        for (int k = 0; k < n; ++k) {
-            if (!pend[k].surface) continue;
-            const int m = shader.single_shadow_rays(pend[k].ray, pend[k].h, plan, &shadow[total], &light[total]);
-            std::fill(owner.begin() + std::ptrdiff_t(total), owner.begin() + std::ptrdiff_t(total + size_t(m)), k);
-            total += size_t(m);
-        }
-        // Traced light by light (a stable counting sort on the light), so that a packet holds
-        // the rays of neighbouring shading points towards one light.
-        std::fill(per_light.begin(), per_light.end(), 0u);
-        for (size_t s = 0; s < total; ++s) ++per_light[light[s] + 1];
-        for (size_t l = 1; l <= NL; ++l) per_light[l] += per_light[l - 1];
-        for (size_t s = 0; s < total; ++s) by_light[per_light[light[s]]++] = uint32_t(s);
-        std::fill(occluded.begin(), occluded.begin() + std::ptrdiff_t(size_t(n) * NL), int8_t(-1));
-        for (size_t s0 = 0; s0 < total; s0 += kPacket * 4) {  // occ holds four packets at a time
-            const size_t m = std::min(total - s0, size_t(kPacket * 4));
-            counts.shadow_in_packets += occluded_batch(tracer, 0, m, kVisShadow, true,
-                                                       [&](size_t s) { return shadow[by_light[s0 + s]]; }, occ);
-            for (size_t s = 0; s < m; ++s) {
-                const uint32_t r = by_light[s0 + s];
-                occluded[size_t(owner[r]) * NL + light[r]] = occ[s] ? 1 : 0;
-            }
-        }
-        for (int k = 0; k < n; ++k) {
-            FirstHit<Real> fh;
-            ++counts.camera;
-            const Pending &p = pend[k];
-            const Vec3<Real> L = p.surface ? shader.li_surface(p.ray, p.rec, p.h, 0, plan, counts, &fh,
-                                                               &occluded[size_t(k) * NL])
-                                           : shader.li_hit(p.ray, p.rec, 0, plan, counts, &fh);
-            sink(p.i, L, fh);
-        }
-        n = 0;
-    };
-    const size_t in_packets = intersect_batch(tracer, b, e, kVisCamera, packets, ray_at,
-                                              [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
-        Pending &p = pend[n++];
-        p.i = i;
-        p.ray = ray;
-        p.rec = rec;
-        p.surface = false;
-        if (rec.prim >= 0) {
-            p.h = tracer.surface(ray, rec);
-            p.surface = p.h.finite();
-        }
-        if (n == kPacket) flush();
-    });
-    if (n) flush();
-    return in_packets;
-}
 
 }  // namespace rc

@@ -12,11 +12,12 @@
 //   rays:  one pass over the pixels of the extended rectangle (film.h): the pixel-centre ray at
 //          (col + 1/2, row + 1/2) of those inside the tile; with n > 1 the n samples of every
 //          pixel; rays in float64, rounded to the tracer precision (as the Python path's astype);
-//   trace: items [0, P) the centre rays, [P, P + N) the samples, each traced in block order
-//          (block_order: packets of square pixel blocks; the order changes no value). n = 1: the centre rays shaded
-//          (radiance and first hit, as Tracer.shade); n > 1: the centre rays intersected with
-//          mask VIS_CAMERA for the data passes (normal face-forwarded against the float64
-//          direction, as renderer._face_forward) and the samples shaded (radiance kept as float32);
+//   trace: items [0, P) the centre rays, [S0, S0 + N) the samples (S0 >= P), each in block
+//          order (block_order: packets of square pixel blocks; the order changes no value).
+//          n = 1: the centre rays shaded (radiance and first hit, as Tracer.shade); n > 1: the
+//          centre rays intersected with mask VIS_CAMERA for the data passes (normal
+//          face-forwarded against the float64 direction, as renderer._face_forward) and the
+//          samples shaded (radiance kept as float32);
 //   splat: n > 1: film.h; n = 1 the radiance itself. Transparent film: RGB 0 and alpha 0 where
 //          the camera ray missed, alpha 1 elsewhere; otherwise alpha 1.
 // The counts are those of the Python path: camera = the shaded rays plus, with n > 1, the centre
@@ -32,7 +33,7 @@
 #include "camera_rays.h"
 #include "film.h"
 #include "sampler.h"
-#include "shade.h"
+#include "camera_shading.h"
 #include "threads.h"
 
 namespace rc {
@@ -77,26 +78,35 @@ struct RayBuffer {
     }
 };
 
-// The order in which the camera rays of rect's pixels are traced: blocks of bw x bh pixels, block
-// rows top to bottom and blocks left to right, the pixels of a block row by row (blocks at the
-// right and bottom edges are cut). order[j] = the row-major index (PixelRect::index) of the j-th
-// traced pixel. The kPacket consecutive rays of a packet (frustum.h) then cover a block of pixels
-// instead of a strip of one row: with 4 x 4 blocks of pixel-centre rays the packet's frustum is
-// 4 pixels wide and high instead of 16 x 1, so it enters fewer BVH nodes (docs/benchmarks.md).
-// Every ray's result depends on that ray alone, so the order changes no pixel.
-inline std::vector<uint32_t> block_order(const PixelRect &rect, int64_t bw, int64_t bh) {
+// The order in which the camera rays of rect's pixels are traced: blocks of bw x bh pixels, the
+// pixels of a block row by row. The whole blocks come first (block rows top to bottom, blocks
+// left to right), then the blocks cut by the right and bottom edges, so that the whole blocks sit
+// at multiples of bw * bh and, where that is kPacket, each packet (frustum.h) is one block.
+// order[j] = the row-major index (PixelRect::index) of the j-th traced pixel. A packet then covers
+// a block of pixels instead of a strip of one row: with 4 x 4 blocks of pixel-centre rays its
+// frustum is 4 pixels wide and high instead of 16 x 1, so it enters fewer BVH nodes (1.2x the
+// rays per second at 100k triangles, docs/benchmarks.md). Every ray's result depends on that ray
+// alone, so the order changes no pixel.
+inline std::vector<size_t> block_order(const PixelRect &rect, int64_t bw, int64_t bh) {
     const int64_t w = rect.width(), h = rect.height();
-    std::vector<uint32_t> order;
+    const int64_t W = w / bw * bw, H = h / bh * bh;  // the whole blocks cover [0, W) x [0, H)
+    std::vector<size_t> order;
     order.reserve(rect.pixels());
-    for (int64_t by = 0; by < h; by += bh)
-        for (int64_t bx = 0; bx < w; bx += bw)
-            for (int64_t y = by; y < std::min(h, by + bh); ++y)
-                for (int64_t x = bx; x < std::min(w, bx + bw); ++x) order.push_back(uint32_t(y * w + x));
+    auto blocks = [&](int64_t y0, int64_t y1, int64_t x0, int64_t x1) {
+        for (int64_t by = y0; by < y1; by += bh)
+            for (int64_t bx = x0; bx < x1; bx += bw)
+                for (int64_t y = by; y < std::min(y1, by + bh); ++y)
+                    for (int64_t x = bx; x < std::min(x1, bx + bw); ++x) order.push_back(size_t(y * w + x));
+    };
+    blocks(0, H, 0, W);  // whole blocks
+    blocks(0, H, W, w);  // cut by the right edge
+    blocks(H, h, 0, w);  // cut by the bottom edge (and the corner)
     return order;
 }
 
-// The pixel block whose rays (n samples per pixel, pixel by pixel) fill one packet: 4 x 4 at one
-// sample, 4 x 2 at two, 2 x 2 at three or four, 2 x 1 up to eight, one pixel from nine on.
+// The pixel block whose rays (n samples per pixel, pixel by pixel) fill at least one packet:
+// ceil(kPacket / n) pixels, 4 x 4 at one sample, 4 x 2 at two, 2 x 2 at three to five, 2 x 1 at
+// six to fifteen, one pixel from sixteen on (its samples alone fill a packet).
 inline std::pair<int64_t, int64_t> packet_block(int n) {
     const int pixels = (kPacket + n - 1) / n;
     if (pixels >= 16) return {4, 4};
@@ -142,17 +152,20 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
     out.seconds[0] = since(t0);
     // Trace order (block_order): centre rays by tile pixel, samples by extended-rectangle pixel.
     const auto [cbw, cbh] = packet_block(1);
-    const std::vector<uint32_t> centre_order = block_order(tile, cbw, cbh);
+    const std::vector<size_t> centre_order = block_order(tile, cbw, cbh);
     const auto [sbw, sbh] = packet_block(job.n);
-    const std::vector<uint32_t> sample_order = multi ? block_order(ext, sbw, sbh) : std::vector<uint32_t>();
-    const size_t n_samples = n;
-    auto centre_at = [&](size_t j) { return size_t(centre_order[j]); };
-    auto sample_at = [&](size_t j) { return size_t(sample_order[j / n_samples]) * n_samples + j % n_samples; };
+    const std::vector<size_t> sample_order = multi ? block_order(ext, sbw, sbh) : std::vector<size_t>();
+    auto centre_at = [&](size_t j) { return centre_order[j]; };
+    auto sample_at = [&](size_t j) { return sample_order[j / n] * n + j % n; };
 
-    // --- trace and shade: items [0, P) the centre rays, [P, P + N) the samples --------------------
+    // --- trace and shade: items [0, P) the centre rays, [S0, S0 + N) the samples ------------------
     t0 = clock::now();
     std::vector<float> values(4 * N);  // float32 radiance, as Tracer.shade returns it, and alpha
-    std::vector<RayCounts> counts(static_cast<size_t>(parallel_workers(P + N, threads)));
+    // Items [0, P) the centre rays, [S0, S0 + N) the samples: S0 is P rounded up to whole
+    // parallel_for chunks (items [P, S0) are empty), so that every chunk of samples starts on a
+    // whole pixel block and packets line up with blocks (block_order).
+    const size_t S0 = multi ? (P + kChunk - 1) / kChunk * kChunk : P;
+    std::vector<RayCounts> counts(static_cast<size_t>(parallel_workers(S0 + N, threads)));
     std::vector<size_t> np(counts.size(), 0);
     const EffectPlanC &plan = job.plan;
     auto pass = [&](size_t i, const FirstHit<Real> &fh, const Vec3<double> &nrm) {
@@ -177,7 +190,8 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
     // the data passes only.
     auto data_passes = [&](size_t b, size_t e, int w) {
         counts[size_t(w)].camera += e - b;
-        np[size_t(w)] += intersect_batch(tracer, b, e, kVisCamera, packets, [&](size_t j) { return centre.at(centre_at(j)); },
+        np[size_t(w)] += intersect_batch(tracer, b, e, kVisCamera, packets,
+                                         [&](size_t j) { return centre.at(centre_at(j)); },
                                          [&](size_t j, const Ray<Real> &ray, const HitRecord<Real> &rec) {
             const size_t i = centre_at(j);
             FirstHit<Real> fh;
@@ -202,9 +216,10 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
             pass(i, fh, nrm);
         });
     };
-    parallel_for(P + N, threads, [&](size_t b, size_t e, int w) {
+    parallel_for(S0 + N, threads, [&](size_t b, size_t e, int w) {
         if (b < P && !multi) {
-            shade(centre, centre_at, b, std::min(e, P), w, [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
+            shade(centre, centre_at, b, std::min(e, P), w,
+                  [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
                 const bool clear = job.transparent && !fh.hit;
                 for (int k = 0; k < 3; ++k) out.rgba[4 * i + k] = clear ? 0.f : float(L[k]);
                 out.rgba[4 * i + 3] = job.transparent ? (fh.hit ? 1.f : 0.f) : 1.f;
@@ -213,11 +228,12 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
         } else if (b < P) {
             data_passes(b, std::min(e, P), w);
         }
-        if (e <= P) return;
+        if (e <= S0) return;
         // The sample values are stored as float and widened in the splat: GCC 12.2's SLP
         // vectorizer drops the rounding of double(float(x)) for two of three lanes (reproduced
         // outside this code), so the float32 rounding must not be a round trip in one expression.
-        shade(samples, sample_at, std::max(b, P) - P, e - P, w, [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
+        shade(samples, sample_at, std::max(b, S0) - S0, e - S0, w,
+              [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
             const bool clear = job.transparent && !fh.hit;
             for (int k = 0; k < 3; ++k) values[4 * i + k] = clear ? 0.f : float(L[k]);
             values[4 * i + 3] = job.transparent ? (fh.hit ? 1.f : 0.f) : 1.f;
@@ -225,7 +241,7 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
     });
     for (const RayCounts &c : counts) out.counts += c;
     for (size_t v : np) out.packet_rays += v;
-    out.packet_rays += out.counts.shadow_in_packets;
+    out.packet_rays += out.counts.shadow_in_packets + out.counts.secondary_in_packets;
     out.seconds[1] = since(t0);
 
     // --- splat ----------------------------------------------------------------------------------

@@ -177,6 +177,7 @@ public:
     size_t blas_built() const { return built_; }
     size_t blas_reused() const { return reused_; }
     size_t num_primitives() const { return T_ + S_ + P_; }
+    size_t num_triangles() const { return T_; }
     int32_t material_of(int32_t prim) const { return material_[size_t(prim)]; }
 
     // Closest hit with tmin < t < tmax; rec.prim == -1 on a miss.
@@ -199,6 +200,9 @@ public:
     // Whether the packet path can apply at all: float32, the watertight test, 8-wide BVHs (AVX2).
     bool packets_apply() const;
     bool occluded_packet(const Ray<Real> *rays, unsigned mask, bool *out) const;
+
+    // Whether a hit (rec.prim >= 0) is on a triangle (not an analytic sphere or plane).
+    bool hit_triangle(const HitRecord<Real> &rec) const { return size_t(rec.prim) < T_; }
 
     // Surface record of a hit (rec.prim >= 0).
     SurfaceHit<Real> surface(const Ray<Real> &ray, const HitRecord<Real> &rec) const {
