@@ -139,8 +139,9 @@ def ray_batches(res: int, seed: int = 0, blocks: bool = False) -> dict:
     point light at (2, -3, 2), tmax = distance; reflection: mirror direction at the primary hit
     points (offset outwards) - they leave a convex sphere, so most miss after a short traversal;
     incoherent: random origins in the [-1.5, 1.5]^3 box towards random directions.
-    blocks: also "primary 4x4" and "shadow 4x4", the same rays with the pixels in 4 x 4 blocks
-    (block_order; the shadow rays follow their pixels), as the renderer issues them.
+    blocks: also "primary 4x4", "shadow 4x4" and "reflection 4x4", the same rays with the pixels
+    in 4 x 4 blocks (block_order; the shadow and reflection rays follow their pixels), as the
+    renderer issues them (cpp/tile.h, cpp/camera_shading.h).
     """
     o, d, t0, t1 = camera_rays(res)
     out = _batches(o, d, t0, t1)
@@ -155,6 +156,7 @@ def ray_batches(res: int, seed: int = 0, blocks: bool = False) -> dict:
         b = _batches(o[idx], d[idx], t0[idx], t1[idx])
         out["primary 4x4"] = b["primary"]
         out["shadow 4x4"] = b["shadow"]
+        out["reflection 4x4"] = b["reflection"]
     return out
 
 

@@ -1,9 +1,9 @@
 """Our C++ core vs Embree (embreex, robust mode): BVH build and float32 ray throughput.
 
 Same UV-sphere meshes (1k .. 1M triangles) in both, the same float32 ray batches (common.ray_batches:
-primary, shadow to a point light, reflection, incoherent; and "primary 4x4" / "shadow 4x4", the
-same primary and shadow rays with the pixels in 4 x 4 blocks, the order in which our renderer
-issues a tile's camera rays), 1 and 2 threads, best of N. Closest-hit
+primary, shadow to a point light, reflection, incoherent; and "primary 4x4", "shadow 4x4" and
+"reflection 4x4", the same rays with the pixels in 4 x 4 blocks, the order in which our renderer
+issues a tile's camera rays and their hits' shadow and mirror rays), 1 and 2 threads, best of N. Closest-hit
 batches are timed twice on each side: ids (ours `intersect_ids`: t and prim_id; Embree `run()`:
 primID) and full record (ours `intersect`; Embree `run(output=1)`: tfar, u, v, Ng, ids). Ours is
 timed with coherent packets (the default; the share of rays traced in packets is printed) and
