@@ -48,6 +48,7 @@ size_t shade_gathered(const Tracer<Real> &tracer, const Shader<Real> &shader, si
     Pending pend[kPacket];
     // Shadow rays of the pending hits and their answers, per pending hit and light.
     std::vector<Ray<Real>> shadow(kPacket * NS);
+    std::vector<LightSample<Real>> sample(kPacket * NS), sample_of(kPacket * NL);  // by ray; by hit, light
     std::vector<uint32_t> light(kPacket * NS), owner(kPacket * NS), by_light(kPacket * NS), per_light(NL + 1);
     std::vector<int8_t> occluded(kPacket * NL);
     bool occ[kPacket * 4];
@@ -63,7 +64,7 @@ size_t shade_gathered(const Tracer<Real> &tracer, const Shader<Real> &shader, si
             n_sec[k] = 0;
             if (!pend[k].surface) continue;
             const int m = shader.single_shadow_rays(pend[k].ray, pend[k].h, plan, shadow.data() + total,
-                                                    light.data() + total);
+                                                    light.data() + total, sample.data() + total);
             std::fill(owner.begin() + std::ptrdiff_t(total), owner.begin() + std::ptrdiff_t(total + size_t(m)), k);
             total += size_t(m);
             if constexpr (kSecondary)
@@ -85,7 +86,9 @@ size_t shade_gathered(const Tracer<Real> &tracer, const Shader<Real> &shader, si
                                                            [&](size_t s) { return shadow[by_light[s0 + s]]; }, occ);
                 for (size_t s = 0; s < m; ++s) {
                     const uint32_t r = by_light[s0 + s];
-                    occluded[size_t(owner[r]) * NL + light[r]] = occ[s] ? 1 : 0;
+                    const size_t at = size_t(owner[r]) * NL + light[r];
+                    occluded[at] = occ[s] ? 1 : 0;
+                    sample_of[at] = sample[r];
                 }
             }
         }
@@ -107,8 +110,10 @@ size_t shade_gathered(const Tracer<Real> &tracer, const Shader<Real> &shader, si
             ++counts.camera;
             const Pending &p = pend[k];
             const HitRecord<Real> *given = kSecondary && n_sec[k] ? &sec_rec[kSecondary ? 2 * k : 0] : nullptr;
-            const int8_t *answers = NL ? occluded.data() + size_t(k) * NL : nullptr;  // (no lights: none)
-            const Vec3<Real> L = p.surface ? shader.li_surface(p.ray, p.rec, p.h, 0, plan, counts, &fh, answers, given)
+            GivenShadows<Real> answers;  // none without lights
+            if (NL) answers = {occluded.data() + size_t(k) * NL, sample_of.data() + size_t(k) * NL};
+            const Vec3<Real> L = p.surface ? shader.li_surface(p.ray, p.rec, p.h, 0, plan, counts, &fh,
+                                                               NL ? &answers : nullptr, given)
                                            : shader.li_hit(p.ray, p.rec, 0, plan, counts, &fh);
             sink(p.i, L, fh);
         }

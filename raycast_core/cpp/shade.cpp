@@ -179,7 +179,7 @@ Vec3<Real> Shader<Real>::shadow_origin(const SurfaceHit<Real> &h, const Vec3<Rea
 // (light_sample) and gives a ray (shadow_ray).
 template <typename Real>
 int Shader<Real>::single_shadow_rays(const Ray<Real> &ray, const SurfaceHit<Real> &h, const EffectPlanC &plan,
-                                     Ray<Real> *rays, uint32_t *lights) const {
+                                     Ray<Real> *rays, uint32_t *lights, LightSample<Real> *samples) const {
     if (materials_[size_t(h.material)].kind != kMatDiffuse) return 0;  // direct() runs for diffuse only
     const Facing f = facing(ray.d, h);
     const Vec3<Real> origin = shadow_origin(h, f.ngf, plan);
@@ -190,6 +190,7 @@ int Shader<Real>::single_shadow_rays(const Ray<Real> &ray, const SurfaceHit<Real
         LightSample<Real> s;
         if (!light_sample(l, 0, 0, h, f.nsf, f.ngf, s)) continue;
         if (!shadow_ray(origin, s.wi, l.kind == kLightSun ? nullptr : &s.q, rays[n])) continue;
+        samples[n] = s;
         lights[n++] = uint32_t(li);
     }
     return n;
@@ -198,7 +199,7 @@ int Shader<Real>::single_shadow_rays(const Ray<Real> &ray, const SurfaceHit<Real
 template <typename Real>
 Vec3<Real> Shader<Real>::direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, const Vec3<Real> &nsf,
                                 const Vec3<Real> &ngf, const MaterialC<Real> &m, const EffectPlanC &plan,
-                                RayCounts &counts, const int8_t *occluded_single) const {
+                                RayCounts &counts, const GivenShadows<Real> *given_shadows) const {
     Vec3<Real> L(0, 0, 0);
     // Every shadow ray starts at offset_ray_origin(p, p_err, ngf, wi): a light sample only gets
     // one when ngf.wi > 0 (light_sample), so the offset side is +ngf for all of them and the
@@ -251,15 +252,22 @@ Vec3<Real> Shader<Real>::direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, 
         }
         for (int i = 0; i < S; ++i) {
             for (int j = 0; j < S; ++j) {
+                // The caller's answer for this light's one shadow ray (single_shadow_rays made it
+                // with the calls below, so its sample is this one and its ray was traced).
+                const int8_t given = given_shadows && S == 1 ? given_shadows->occluded[li] : int8_t(-1);
                 LightSample<Real> s;
+                if (given >= 0) {
+                    ++counts.shadow;
+                    if (given == 1) continue;
+                    add(given_shadows->sample[li]);
+                    continue;
+                }
                 if (!light_sample(l, i, j, h, nsf, ngf, s)) continue;
                 if (trace) {
                     Ray<Real> sr;
                     if (shadow_ray(origin, s.wi, sun ? nullptr : &s.q, sr)) {
                         ++counts.shadow;
-                        // The answer for this ray when the caller traced it (single_shadow_rays).
-                        const int8_t given = occluded_single && S == 1 ? occluded_single[li] : int8_t(-1);
-                        if (given >= 0 ? given == 1 : tracer_.occluded(sr, kVisShadow)) continue;
+                        if (tracer_.occluded(sr, kVisShadow)) continue;
                     }
                 }
                 add(s);
@@ -287,7 +295,7 @@ Vec3<Real> Shader<Real>::li_hit(const Ray<Real> &ray, const HitRecord<Real> &rec
 template <typename Real>
 Vec3<Real> Shader<Real>::li_surface(const Ray<Real> &ray, const HitRecord<Real> &rec, const SurfaceHit<Real> &h,
                                     int depth, const EffectPlanC &plan, RayCounts &counts, FirstHit<Real> *first,
-                                    const int8_t *occluded_single, const HitRecord<Real> *given_secondary) const {
+                                    const GivenShadows<Real> *given_shadows, const HitRecord<Real> *given_secondary) const {
     const Vec3<Real> &d = ray.d;
     const Facing f = facing(d, h);
     const Vec3<Real> ngf = f.ngf, nsf = f.nsf;
@@ -301,7 +309,7 @@ Vec3<Real> Shader<Real>::li_surface(const Ray<Real> &ray, const HitRecord<Real> 
     }
     const MaterialC<Real> &m = materials_[size_t(h.material)];
     Vec3<Real> L = m.emission;
-    if (m.kind == kMatDiffuse) return L + direct(h, d, nsf, ngf, m, plan, counts, occluded_single);
+    if (m.kind == kMatDiffuse) return L + direct(h, d, nsf, ngf, m, plan, counts, given_shadows);
     SecondaryRay<Real> sec[2];
     const int n = secondary_rays(ray, h, f, depth, plan, sec);
     for (int k = 0; k < n; ++k) {

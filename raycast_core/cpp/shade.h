@@ -111,6 +111,15 @@ struct SecondaryRay {
     Vec3<Real> weight;
 };
 
+// The answers a caller traced for one shading point's single-sample lights (camera_shading.h):
+// per light li, occluded[li] (1 occluded, 0 not, -1 not given: direct() works it out itself) and,
+// where given, sample[li], the light sample its shadow ray was made from.
+template <typename Real>
+struct GivenShadows {
+    const int8_t *occluded = nullptr;
+    const LightSample<Real> *sample = nullptr;
+};
+
 // Area-light samples gathered per occluded_batch call (direct()): four packets.
 constexpr int kShadowChunk = 4 * kPacket;
 
@@ -131,24 +140,24 @@ public:
     // spot, sun, or an area light of 1 x 1) gets one shadow ray per shading point.
     // single_shadow_rays: the shadow rays direct() would trace from the finite surface h of a
     // hit of `ray`, towards the single-sample lights, in light order (rays[k] towards light
-    // lights[k]); returns their number, at most num_lights().
+    // lights[k], made from light sample samples[k]); returns their number, at most num_lights().
     // secondary_rays: the reflection / refraction rays li_surface traces from h at `depth`, in
     // the order it adds their radiance (at most 2; none for diffuse surfaces).
-    // li_surface: li_hit for that surface, given where not nullptr: occluded_single[li] (1
-    // occluded, 0 not, -1 not given) the answer of light li's shadow ray, so that direct() does
-    // not trace it again, and given_secondary[k] the closest hit of secondary ray k.
+    // li_surface: li_hit for that surface, given where not nullptr: the answers of its
+    // single-sample lights' shadow rays (GivenShadows), so that direct() does not trace them
+    // again, and given_secondary[k] the closest hit of secondary ray k.
     // num_single_shadow_lights: how many single-sample lights the plan traces shadow rays to.
     // secondary_from_triangles: whether a triangle has a material that starts reflection or
     // refraction rays (conductor, dielectric).
     size_t num_single_shadow_lights(const EffectPlanC &plan) const;
     bool secondary_from_triangles() const { return secondary_from_triangles_; }
     int single_shadow_rays(const Ray<Real> &ray, const SurfaceHit<Real> &h, const EffectPlanC &plan, Ray<Real> *rays,
-                           uint32_t *lights) const;
+                           uint32_t *lights, LightSample<Real> *samples) const;
     int secondary_rays(const Ray<Real> &ray, const SurfaceHit<Real> &h, int depth, const EffectPlanC &plan,
                        SecondaryRay<Real> out[2]) const;
     Vec3<Real> li_surface(const Ray<Real> &ray, const HitRecord<Real> &rec, const SurfaceHit<Real> &h, int depth,
                           const EffectPlanC &plan, RayCounts &counts, FirstHit<Real> *first,
-                          const int8_t *occluded_single, const HitRecord<Real> *given_secondary) const;
+                          const GivenShadows<Real> *given_shadows, const HitRecord<Real> *given_secondary) const;
 
     size_t num_lights() const { return lights_.size(); }
 
@@ -168,7 +177,7 @@ private:
     Vec3<Real> shadow_origin(const SurfaceHit<Real> &h, const Vec3<Real> &ngf, const EffectPlanC &plan) const;
     Vec3<Real> direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, const Vec3<Real> &nsf, const Vec3<Real> &ngf,
                       const MaterialC<Real> &m, const EffectPlanC &plan, RayCounts &counts,
-                      const int8_t *occluded_single) const;
+                      const GivenShadows<Real> *given_shadows) const;
     bool light_sample(const LightC<Real> &l, int i, int j, const SurfaceHit<Real> &h, const Vec3<Real> &nsf,
                       const Vec3<Real> &ngf, LightSample<Real> &s) const;
     bool shadow_ray(const Vec3<Real> &o, const Vec3<Real> &wi, const Vec3<Real> *q, Ray<Real> &ray) const;
