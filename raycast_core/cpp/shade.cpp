@@ -295,7 +295,8 @@ Vec3<Real> Shader<Real>::li_hit(const Ray<Real> &ray, const HitRecord<Real> &rec
 template <typename Real>
 Vec3<Real> Shader<Real>::li_surface(const Ray<Real> &ray, const HitRecord<Real> &rec, const SurfaceHit<Real> &h,
                                     int depth, const EffectPlanC &plan, RayCounts &counts, FirstHit<Real> *first,
-                                    const GivenShadows<Real> *given_shadows, const HitRecord<Real> *given_secondary) const {
+                                    const GivenShadows<Real> *given_shadows,
+                                    const HitRecord<Real> *given_secondary) const {
     const Vec3<Real> &d = ray.d;
     const Facing f = facing(d, h);
     const Vec3<Real> ngf = f.ngf, nsf = f.nsf;
