@@ -58,6 +58,18 @@ def build(kind):
     return b.build()
 
 
+def add_mesh_ball_floor(b, mesh_material=0, ball_material=0):
+    """Objects 0-2 of the shading tests: a UV-sphere mesh at the origin, an analytic ball beside
+    it and a floor plane under both."""
+    b.add_object("mesh")
+    v, f = uv_sphere(30)
+    b.add_mesh(v, f, material=mesh_material)
+    b.add_object("ball")
+    b.add_sphere((-1.5, 0.2, 0.3), 0.45, material=ball_material, object_id=1)
+    b.add_object("floor")
+    b.add_plane((0, 0, -1.2), (0, 0, 1), object_id=2)
+
+
 def camera(res, origin=(0.0, -3.5, 0.2), half=0.45):
     x, y = np.meshgrid((np.arange(res) + 0.5) / res * 2 - 1, 1 - (np.arange(res) + 0.5) / res * 2)
     d = np.stack([x.ravel() * half, np.ones(x.size), y.ravel() * half], 1)
@@ -216,13 +228,7 @@ def test_shade_camera_packets_match():
     b.add_material(Material())
     b.add_material(Material(name="mirror", kind="conductor", color=(0.9, 0.9, 0.9)))
     b.add_material(Material(name="glass", kind="dielectric", ior=1.5, color=(1, 1, 1)))
-    b.add_object("mesh")
-    v, f = uv_sphere(30)
-    b.add_mesh(v, f, material=1)
-    b.add_object("ball")
-    b.add_sphere((-1.5, 0.2, 0.3), 0.45, material=2, object_id=1)
-    b.add_object("floor")
-    b.add_plane((0, 0, -1.2), (0, 0, 1), object_id=2)
+    add_mesh_ball_floor(b, mesh_material=1, ball_material=2)
     b.add_light(Light(kind="point", position=(2.0, -3.0, 2.5), radiance=(40, 40, 40)))
     b.add_light(Light(kind="sun", direction=(0.3, 0.2, -0.93), radiance=(1, 1, 1)))
     tr = tracer(b.build(), precision="float32", threads=2)
@@ -335,13 +341,7 @@ def test_area_light_shadow_rays_in_packets(shape, samples):
     b = SceneBuilder()
     b.add_material(Material())
     b.add_material(Material(name="shiny", phong=(0.3, 0.3, 0.3), phong_exponent=20.0))
-    b.add_object("mesh")
-    v, f = uv_sphere(30)
-    b.add_mesh(v, f, material=1)
-    b.add_object("ball")
-    b.add_sphere((-1.5, 0.2, 0.3), 0.45, object_id=1)
-    b.add_object("floor")
-    b.add_plane((0, 0, -1.2), (0, 0, 1), object_id=2)
+    add_mesh_ball_floor(b, mesh_material=1)
     b.add_light(Light(kind=shape, position=(0.3, -0.4, 3.0), direction=(0, 0, -1), u=(0.8, 0, 0), v=(0, 0.6, 0),
                       radiance=(20, 20, 20), samples=samples))
     tr = tracer(b.build(), precision="float32", threads=2)
@@ -370,13 +370,7 @@ def test_point_light_shadow_rays_in_packets(with_area):
     b.add_material(Material())
     b.add_material(Material(name="mirror", kind="conductor", color=(0.9, 0.9, 0.9)))
     b.add_material(Material(name="shiny", phong=(0.3, 0.3, 0.3), phong_exponent=20.0))
-    b.add_object("mesh")
-    v, f = uv_sphere(30)
-    b.add_mesh(v, f, material=2)
-    b.add_object("ball")
-    b.add_sphere((-1.5, 0.2, 0.3), 0.45, material=1, object_id=1)
-    b.add_object("floor")
-    b.add_plane((0, 0, -1.2), (0, 0, 1), object_id=2)
+    add_mesh_ball_floor(b, mesh_material=2, ball_material=1)
     lights = [Light(kind="point", position=(2.0, -3.0, 2.5), radiance=(40, 40, 40)),
               Light(kind="spot", position=(-1.0, -2.0, 3.0), direction=(0.2, 0.4, -0.9), radiance=(30, 30, 30),
                     spot_cos_half=float(np.cos(0.45)), spot_blend=0.2),
