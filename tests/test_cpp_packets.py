@@ -13,7 +13,7 @@ import pytest
 
 from core_helpers import tracer
 from raycast_core import Material, SceneBuilder
-from raycast_core.scene import VIS_ALL, VIS_CAMERA, VIS_SHADOW
+from raycast_core.scene import VIS_ALL, VIS_CAMERA, VIS_REFLECTION, VIS_SHADOW, VIS_TRANSMISSION
 
 
 def uv_sphere(nv, center=(0, 0, 0), r=1.0):
@@ -360,7 +360,7 @@ def test_area_light_shadow_rays_in_packets(shape, samples):
 def test_point_light_shadow_rays_in_packets(with_area):
     """The camera hits are shaded a packet at a time and their shadow rays towards every
     single-sample light (point, spot, sun, a 1 x 1 area light) go to occluded_batch together,
-    light by light (shade.h shade_camera_rays): radiance, passes and ray counts must be those of
+    light by light (camera_shading.h shade_camera_rays): radiance, passes and ray counts must be those of
     ray by ray. A light left out of shadow_lights, a light below the floor (no ray) and, with
     with_area, a 3 x 3 area light (traced by direct() itself) must keep their own answers; the
     shadow rays must really go in packets (last_packet_rays counts them)."""
@@ -406,9 +406,10 @@ def test_point_light_shadow_rays_in_packets(with_area):
 @pytest.mark.parametrize("lights", [False, True])
 def test_camera_hits_reflection_and_refraction_rays_in_packets(lights):
     """The reflection and refraction rays of a packet's camera hits are intersected together,
-    kind by kind (shade.h shade_camera_rays): radiance, passes and ray counts must be those of ray
-    by ray, over a mirror wall (a triangle grid), a glass mesh and a diffuse mesh, with max_depth
-    3 (deeper bounces are shaded ray by ray), and the reflection rays must really go in packets."""
+    kind by kind (camera_shading.h shade_camera_rays): radiance, passes and ray counts must be those of ray
+    by ray, over a mirror wall (a triangle grid), a glass mesh, a diffuse mesh and two meshes
+    hidden from reflection / transmission rays (each kind keeps its mask), with max_depth 3
+    (deeper bounces are shaded ray by ray), and the reflection rays must really go in packets."""
     from raycast_core import Light
     from raycast_core.plan import EffectPlan
     b = SceneBuilder()
@@ -428,6 +429,11 @@ def test_camera_hits_reflection_and_refraction_rays_in_packets(lights):
     b.add_mesh(v * 0.6 + (-0.7, 0.3, 0.0), f, object_id=2)
     b.add_object("floor")
     b.add_plane((0, 0, -1.2), (0, 0, 1), object_id=3)
+    # Seen by camera rays but not in mirrors, and not through glass: the secondary rays' masks.
+    b.add_object("not in mirrors", visibility=VIS_ALL & ~VIS_REFLECTION)
+    b.add_mesh(v * 0.3 + (-0.3, -1.2, 0.9), f, object_id=4)
+    b.add_object("not through glass", visibility=VIS_ALL & ~VIS_TRANSMISSION)
+    b.add_mesh(v * 0.25 + (0.9, 0.6, 0.3), f, object_id=5)
     if lights:
         b.add_light(Light(kind="point", position=(2.0, -3.0, 2.5), radiance=(40, 40, 40)))
     tr = tracer(b.build(), precision="float32", threads=2)

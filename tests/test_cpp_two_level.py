@@ -137,3 +137,40 @@ def test_reuse_takes_visibility_and_materials_from_the_new_scene():
     fresh = CppTracer(sc1, st)
     for mask in (VIS_ALL, VIS_CAMERA, VIS_SHADOW):
         _same_intersect(again, fresh, o, d, mask)
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+@pytest.mark.parametrize("kind", ["planes", "spheres", "both"])
+def test_two_level_without_triangles(precision, kind):
+    """A two-level tracer over a scene with no triangles (its top level may hold no BLAS): the
+    same hits, surfaces and shading as the single-level tracer. It used to dereference a BLAS that
+    a plane hit does not have (Tracer::surface)."""
+    b = SceneBuilder()
+    b.add_material(Material("d", color=(0.7, 0.6, 0.5)))
+    b.add_material(Material("m", kind="conductor", color=(0.9, 0.9, 0.9)))
+    b.add_object("floor")
+    b.add_object("balls")
+    if kind in ("planes", "both"):
+        b.add_plane((0, 0, -1.0), (0, 0, 1), object_id=0)
+        b.add_plane((0, 4.0, 0), (0, -1, 0), material=1, object_id=0)
+    if kind in ("spheres", "both"):
+        b.add_sphere((0.5, 1.0, 0.0), 0.7, material=1, object_id=1)
+        b.add_sphere((-1.0, 0.5, 0.2), 0.4, object_id=1)
+    b.add_light(Light(kind="point", position=(1.0, -2.0, 3.0), radiance=(20, 20, 20)))
+    scene = b.build()
+    rng = np.random.default_rng(5)
+    n = 512
+    o = np.tile([0.0, -3.0, 0.5], (n, 1))
+    d = np.column_stack([rng.uniform(-0.5, 0.5, n), np.ones(n), rng.uniform(-0.6, 0.4, n)])
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    t0, t1 = np.zeros(n), np.full(n, np.inf)
+    s = RenderSettings(precision=precision, threads=1)
+    one, two = CppTracer(scene, s), CppTracer(scene, s, two_level=True)
+    a, c = one.intersect(o, d, t0, t1), two.intersect(o, d, t0, t1)
+    for field in a._fields:
+        np.testing.assert_array_equal(getattr(a, field), getattr(c, field), err_msg=field)
+    assert (a.prim_id >= 0).sum() > n // 10   # the rays do hit something
+    plan = EffectPlan(shadows=True, shadow_lights=np.array([True]), reflection=True, refraction=False, max_depth=2)
+    ra, rc_ = one.shade(o, d, t0, t1, plan), two.shade(o, d, t0, t1, plan)
+    np.testing.assert_array_equal(ra.radiance, rc_.radiance)
+    assert ra.counts == rc_.counts

@@ -104,9 +104,9 @@ inline std::vector<size_t> block_order(const PixelRect &rect, int64_t bw, int64_
     return order;
 }
 
-// The pixel block whose rays (n samples per pixel, pixel by pixel) fill at least one packet:
-// ceil(kPacket / n) pixels, 4 x 4 at one sample, 4 x 2 at two, 2 x 2 at three to five, 2 x 1 at
-// six to fifteen, one pixel from sixteen on (its samples alone fill a packet).
+// The pixel block for n samples per pixel (traced pixel by pixel): about kPacket / n pixels, so
+// that a packet covers about one block: 4 x 4 at one sample and 4 x 2 at two (16 rays), 2 x 2 at
+// three to five (12 to 20 rays), 2 x 1 at six to fifteen (12 to 30), one pixel from sixteen on.
 inline std::pair<int64_t, int64_t> packet_block(int n) {
     const int pixels = (kPacket + n - 1) / n;
     if (pixels >= 16) return {4, 4};
@@ -162,8 +162,9 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
     t0 = clock::now();
     std::vector<float> values(4 * N);  // float32 radiance, as Tracer.shade returns it, and alpha
     // Items [0, P) the centre rays, [S0, S0 + N) the samples: S0 is P rounded up to whole
-    // parallel_for chunks (items [P, S0) are empty), so that every chunk of samples starts on a
-    // whole pixel block and packets line up with blocks (block_order).
+    // parallel_for chunks (items [P, S0) are empty), so that the chunks of samples start where
+    // the block order does, not mid-block by P's remainder. Each chunk then starts on a whole
+    // block where a block's bw * bh * n rays divide kChunk (n = 1, 2, 4, 8, 16).
     const size_t S0 = multi ? (P + kChunk - 1) / kChunk * kChunk : P;
     std::vector<RayCounts> counts(static_cast<size_t>(parallel_workers(S0 + N, threads)));
     std::vector<size_t> np(counts.size(), 0);

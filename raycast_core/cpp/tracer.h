@@ -210,8 +210,9 @@ public:
         const size_t id = size_t(rec.prim);
         h.object = object_[id];
         h.material = material_[id];
-        const Blas &B = *blases_[rec.blas];
         if (id < T_) {
+            // Only triangles need their BLAS (a scene of planes alone has none: rec.blas is unset).
+            const Blas &B = *blases_[rec.blas];
             // The vertices from the hit's slot (rec.slot, set for every triangle hit): the same
             // Real values as vertex(id, c), without the index -> vertex cache misses; the float32
             // packet was just read by the test.
