@@ -46,11 +46,15 @@ size_t shade_gathered(const Tracer<Real> &tracer, const Shader<Real> &shader, si
         bool surface;  // rec hit and h is finite
     };
     Pending pend[kPacket];
-    // Shadow rays of the pending hits and their answers, per pending hit and light.
+    // Shadow rays of the pending hits; their answers and samples by pending hit and light slot
+    // (the single-sample lights the plan traces, numbered 0 .. NS - 1: slot[li]).
     std::vector<Ray<Real>> shadow(kPacket * NS);
-    std::vector<LightSample<Real>> sample(kPacket * NS), sample_of(kPacket * NL);  // by ray; by hit, light
+    std::vector<LightSample<Real>> sample(kPacket * NS), sample_of(kPacket * NS);  // by ray; by hit, slot
     std::vector<uint32_t> light(kPacket * NS), owner(kPacket * NS), by_light(kPacket * NS), per_light(NL + 1);
-    std::vector<int8_t> occluded(kPacket * NL);
+    std::vector<int8_t> occluded(kPacket * NS);
+    std::vector<int32_t> slot(NL, -1);
+    for (size_t li = 0, s = 0; li < NL; ++li)
+        if (shader.single_shadow_light(li, plan)) slot[li] = int32_t(s++);
     bool occ[kPacket * 4];
     // Secondary rays: pending hit k's are sec[2k], sec[2k + 1]; their closest hits sec_rec.
     SecondaryRay<Real> sec[kSecondary ? 2 * kPacket : 1];
@@ -78,7 +82,7 @@ size_t shade_gathered(const Tracer<Real> &tracer, const Shader<Real> &shader, si
         for (size_t l = 1; l <= NL; ++l) per_light[l] += per_light[l - 1];
         for (size_t s = 0; s < total; ++s) by_light[per_light[light[s]]++] = uint32_t(s);
         // per_light[l] is now the end of light l's range (and the start of light l + 1's).
-        std::fill(occluded.begin(), occluded.begin() + std::ptrdiff_t(size_t(n) * NL), int8_t(-1));
+        std::fill(occluded.begin(), occluded.begin() + std::ptrdiff_t(size_t(n) * NS), int8_t(-1));
         for (size_t l = 0, s_begin = 0; l < NL; s_begin = per_light[l++]) {
             for (size_t s0 = s_begin; s0 < per_light[l]; s0 += kPacket * 4) {
                 const size_t m = std::min(per_light[l] - s0, size_t(kPacket * 4));
@@ -86,7 +90,7 @@ size_t shade_gathered(const Tracer<Real> &tracer, const Shader<Real> &shader, si
                                                            [&](size_t s) { return shadow[by_light[s0 + s]]; }, occ);
                 for (size_t s = 0; s < m; ++s) {
                     const uint32_t r = by_light[s0 + s];
-                    const size_t at = size_t(owner[r]) * NL + light[r];
+                    const size_t at = size_t(owner[r]) * NS + size_t(slot[light[r]]);
                     occluded[at] = occ[s] ? 1 : 0;
                     sample_of[at] = sample[r];
                 }
@@ -110,10 +114,10 @@ size_t shade_gathered(const Tracer<Real> &tracer, const Shader<Real> &shader, si
             ++counts.camera;
             const Pending &p = pend[k];
             const HitRecord<Real> *given = kSecondary && n_sec[k] ? &sec_rec[kSecondary ? 2 * k : 0] : nullptr;
-            GivenShadows<Real> answers;  // none without lights
-            if (NL) answers = {occluded.data() + size_t(k) * NL, sample_of.data() + size_t(k) * NL};
+            GivenShadows<Real> answers;  // none without single-sample shadow lights
+            if (NS) answers = {slot.data(), occluded.data() + size_t(k) * NS, sample_of.data() + size_t(k) * NS};
             const Vec3<Real> L = p.surface ? shader.li_surface(p.ray, p.rec, p.h, 0, plan, counts, &fh,
-                                                               NL ? &answers : nullptr, given)
+                                                               NS ? &answers : nullptr, given)
                                            : shader.li_hit(p.ray, p.rec, 0, plan, counts, &fh);
             sink(p.i, L, fh);
         }

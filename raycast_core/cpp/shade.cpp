@@ -153,7 +153,7 @@ bool Shader<Real>::traces_shadows_to(size_t li, const EffectPlanC &plan) const {
 template <typename Real>
 size_t Shader<Real>::num_single_shadow_lights(const EffectPlanC &plan) const {
     size_t n = 0;
-    for (size_t li = 0; li < lights_.size(); ++li) n += traces_shadows_to(li, plan) && single_sample(lights_[li]);
+    for (size_t li = 0; li < lights_.size(); ++li) n += single_shadow_light(li, plan);
     return n;
 }
 
@@ -254,12 +254,13 @@ Vec3<Real> Shader<Real>::direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, 
             for (int j = 0; j < S; ++j) {
                 // The caller's answer for this light's one shadow ray (single_shadow_rays made it
                 // with the calls below, so its sample is this one and its ray was traced).
-                const int8_t given = given_shadows && S == 1 ? given_shadows->occluded[li] : int8_t(-1);
+                const int32_t slot = given_shadows && S == 1 ? given_shadows->slot[li] : -1;
+                const int8_t given = slot >= 0 ? given_shadows->occluded[slot] : int8_t(-1);
                 LightSample<Real> s;
                 if (given >= 0) {
                     ++counts.shadow;
                     if (given == 1) continue;
-                    add(given_shadows->sample[li]);
+                    add(given_shadows->sample[slot]);
                     continue;
                 }
                 if (!light_sample(l, i, j, h, nsf, ngf, s)) continue;

@@ -112,10 +112,12 @@ struct SecondaryRay {
 };
 
 // The answers a caller traced for one shading point's single-sample lights (camera_shading.h):
-// per light li, occluded[li] (1 occluded, 0 not, -1 not given: direct() works it out itself) and,
-// where given, sample[li], the light sample its shadow ray was made from.
+// light li's slot is slot[li] (-1: none); for a slot s, occluded[s] (1 occluded, 0 not, -1 not
+// given: direct() works it out itself) and, where given, sample[s], the light sample its shadow
+// ray was made from.
 template <typename Real>
 struct GivenShadows {
+    const int32_t *slot = nullptr;
     const int8_t *occluded = nullptr;
     const LightSample<Real> *sample = nullptr;
 };
@@ -146,10 +148,14 @@ public:
     // li_surface: li_hit for that surface, given where not nullptr: the answers of its
     // single-sample lights' shadow rays (GivenShadows), so that direct() does not trace them
     // again, and given_secondary[k] the closest hit of secondary ray k.
-    // num_single_shadow_lights: how many single-sample lights the plan traces shadow rays to.
+    // num_single_shadow_lights: how many single-sample lights the plan traces shadow rays to;
+    // single_shadow_light: whether light li is one of them.
     // secondary_from_triangles: whether a triangle has a material that starts reflection or
     // refraction rays (conductor, dielectric).
     size_t num_single_shadow_lights(const EffectPlanC &plan) const;
+    bool single_shadow_light(size_t li, const EffectPlanC &plan) const {
+        return traces_shadows_to(li, plan) && single_sample(lights_[li]);
+    }
     bool secondary_from_triangles() const { return secondary_from_triangles_; }
     int single_shadow_rays(const Ray<Real> &ray, const SurfaceHit<Real> &h, const EffectPlanC &plan, Ray<Real> *rays,
                            uint32_t *lights, LightSample<Real> *samples) const;
