@@ -11,27 +11,9 @@ conservative).
 import numpy as np
 import pytest
 
-from core_helpers import tracer
+from core_helpers import tracer, uv_sphere
 from raycast_core import Material, SceneBuilder
 from raycast_core.scene import VIS_ALL, VIS_CAMERA, VIS_REFLECTION, VIS_SHADOW, VIS_TRANSMISSION
-
-
-def uv_sphere(nv, center=(0, 0, 0), r=1.0):
-    nu = 2 * nv
-    th = np.linspace(0, np.pi, nv + 1)[1:-1]
-    ph = np.linspace(0, 2 * np.pi, nu, endpoint=False)
-    t, p = np.meshgrid(th, ph, indexing="ij")
-    ring = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1).reshape(-1, 3)
-    v = np.concatenate([[[0, 0, 1.0]], ring, [[0, 0, -1.0]]]) * r + np.asarray(center, float)
-    j = np.arange(nu)
-    jn = (j + 1) % nu
-    f = [np.stack([np.zeros(nu, int), 1 + j, 1 + jn], 1)]
-    for i in range(nv - 2):
-        a, b = 1 + i * nu + j, 1 + i * nu + jn
-        f += [np.stack([a, a + nu, b], 1), np.stack([b, a + nu, b + nu], 1)]
-    last = 1 + (nv - 2) * nu
-    f.append(np.stack([last + j, np.full(nu, len(v) - 1), last + jn], 1))
-    return v, np.concatenate(f)
 
 
 def build(kind):

@@ -18,6 +18,8 @@ import raycast_core as rc
 from raycast_core import Light, Material, RenderSettings, SceneBuilder, demo_scenes
 from raycast_core.plan import EffectPlan
 
+from core_helpers import uv_sphere
+
 _core = pytest.importorskip("raycast_core._core")
 from raycast_core.backend_cpp import CppTracer, camera_frame  # noqa: E402
 
@@ -36,25 +38,6 @@ def _grid(n):
     v = np.stack([gx.ravel(), gy.ravel(), np.zeros(n * n)], 1)
     q = (np.arange(n - 1)[:, None] * n + np.arange(n - 1)[None, :]).ravel()
     return v, np.concatenate([np.stack([q, q + 1, q + n + 1], 1), np.stack([q, q + n + 1, q + n], 1)])
-
-
-def _ball(rings):
-    """A closed UV sphere of radius 1: `rings` latitude bands, 2 * rings segments."""
-    seg = 2 * rings
-    th = np.linspace(0, np.pi, rings + 1)[1:-1]
-    ph = np.linspace(0, 2 * np.pi, seg, endpoint=False)
-    t, p = np.meshgrid(th, ph, indexing="ij")
-    v = np.concatenate([[[0, 0, 1.0]], np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)],
-                                                 -1).reshape(-1, 3), [[0, 0, -1.0]]])
-    j = np.arange(seg)
-    jn = (j + 1) % seg
-    f = [np.stack([np.zeros(seg, int), 1 + j, 1 + jn], 1)]
-    for i in range(rings - 2):
-        a, b = 1 + i * seg + j, 1 + i * seg + jn
-        f += [np.stack([a, a + seg, b], 1), np.stack([b, a + seg, b + seg], 1)]
-    last = 1 + (rings - 2) * seg
-    f.append(np.stack([last + j, np.full(seg, len(v) - 1), last + jn], 1))
-    return v, np.concatenate(f)
 
 
 def _colour(rng):
@@ -80,7 +63,7 @@ def _scene(rng):
             v, f = _grid(int(rng.integers(3, 10)))
             b.add_mesh(v @ _rotation(rng).T * size + c, f, material=mat, object_id=obj)
         elif shape == "ball":
-            v, f = _ball(int(rng.integers(4, 10)))
+            v, f = uv_sphere(int(rng.integers(4, 10)))
             b.add_mesh(v * size + c, f, material=mat, object_id=obj)
         elif shape == "sphere":
             b.add_sphere(tuple(c), 0.7 * size, mat, obj)
