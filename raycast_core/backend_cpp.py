@@ -156,9 +156,9 @@ class CppTracer:
         """Coherent ray packets in ``intersect``, ``intersect_ids``, ``occluded`` and in ``shade``
         / ``render_tile`` (their camera rays; the shadow rays of 16 camera hits towards each
         point, spot, sun and 1 x 1 area light, and their reflection and refraction rays off
-        triangles; the S x S shadow rays of a shading point towards an area light; default on): runs of 16 consecutive coherent rays traverse the BVH together
-        (cpp/frustum.h). Results are bit-identical either way; off forces the ray-by-ray path
-        (tests compare the two)."""
+        triangles; the S x S shadow rays of a shading point towards an area light; default on):
+        runs of 16 consecutive coherent rays traverse the BVH together (cpp/frustum.h). Results
+        are bit-identical either way; off forces the ray-by-ray path (tests compare the two)."""
         return bool(self._core.packets)
 
     @packets.setter

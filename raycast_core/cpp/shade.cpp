@@ -73,10 +73,8 @@ Shader<Real>::Shader(const Tracer<Real> &tracer, const ShadeView &v) : tracer_(t
         l.area = l.kind == kLightAreaDisk ? Real(kPi) * uv : Real(4) * uv;
     }
     world_ = load3<Real>(v.world_color);
-    std::vector<uint8_t> secondary(materials_.size());
-    for (size_t i = 0; i < materials_.size(); ++i) secondary[i] = materials_[i].kind != kMatDiffuse;
     for (size_t id = 0; id < tracer.num_triangles() && !secondary_from_triangles_; ++id)
-        secondary_from_triangles_ = secondary[size_t(tracer.material_of(int32_t(id)))];
+        secondary_from_triangles_ = materials_[size_t(tracer.material_of(int32_t(id)))].kind != kMatDiffuse;
 }
 
 // Shadow ray from the offset origin o towards the light sample q (nullptr: the sun, direction
@@ -185,8 +183,8 @@ int Shader<Real>::single_shadow_rays(const Ray<Real> &ray, const SurfaceHit<Real
     const Vec3<Real> origin = shadow_origin(h, f.ngf, plan);
     int n = 0;
     for (size_t li = 0; li < lights_.size(); ++li) {
+        if (!single_shadow_light(li, plan)) continue;
         const LightC<Real> &l = lights_[li];
-        if (!traces_shadows_to(li, plan) || !single_sample(l)) continue;
         LightSample<Real> s;
         if (!light_sample(l, 0, 0, h, f.nsf, f.ngf, s)) continue;
         if (!shadow_ray(origin, s.wi, l.kind == kLightSun ? nullptr : &s.q, rays[n])) continue;

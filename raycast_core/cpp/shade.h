@@ -2,11 +2,12 @@
 //
 // One camera ray at a time, recursively (depth 0 = camera ray, children need depth + 1 <=
 // plan.max_depth and a weight that is not all zero; camera_shading.h traces the rays of kPacket
-// camera hits together where packets apply, with the same results). Ray masks: camera VIS_CAMERA, reflection
-// VIS_REFLECTION, refraction VIS_TRANSMISSION, shadow VIS_SHADOW. Secondary rays start at
-// offset_ray_origin(p, p_err, ngf, w) (offset.h) with tmin = 0; reflection/refraction rays have
-// tmax = inf; shadow rays go from the offset origin o to the light sample q: direction
-// normalize(q - o), tmax = |q - o| (1 - 1e-4) (sun: direction wi, tmax = inf).
+// camera hits together where packets apply, with the same results). Ray masks: camera
+// VIS_CAMERA, reflection VIS_REFLECTION, refraction VIS_TRANSMISSION, shadow VIS_SHADOW.
+// Secondary rays start at offset_ray_origin(p, p_err, ngf, w) (offset.h) with tmin = 0;
+// reflection/refraction rays have tmax = inf; shadow rays go from the offset origin o to the
+// light sample q: direction normalize(q - o), tmax = |q - o| (1 - 1e-4) (sun: direction wi,
+// tmax = inf).
 //
 // Materials (MAT_*): diffuse = Lambert + normalised Blinn-Phong over all light samples; conductor
 // = perfect mirror tinted by color; dielectric = Fresnel-weighted mirror + refraction (TIR: all

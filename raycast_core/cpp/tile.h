@@ -31,9 +31,9 @@
 #include <vector>
 
 #include "camera_rays.h"
+#include "camera_shading.h"
 #include "film.h"
 #include "sampler.h"
-#include "camera_shading.h"
 #include "threads.h"
 
 namespace rc {
