@@ -162,6 +162,63 @@ def test_bvh_build_is_deterministic_and_threads_do_not_change_results():
         np.testing.assert_array_equal(occ, results[0][2])
 
 
+def _pool_case():
+    rng = np.random.default_rng(37)
+    sc = _random_scene(rng, ntri=2000, nsph=100)
+    n = 20000                               # 79 chunks of 256 rays: every helper gets work
+    o = rng.uniform(-15, 15, (n, 3))
+    d = rng.normal(size=(n, 3)); d /= np.linalg.norm(d, axis=1, keepdims=True)
+    ref = tracer(sc, precision="float32", threads=1)
+    return sc, o, d, ref.intersect(o, d, 0, np.inf).prim_id, ref.occluded(o, d, 0, np.inf)
+
+
+def test_concurrent_callers_share_the_thread_pool():
+    """Python threads calling one tracer at once (the GIL is released around the batch) each get
+    the pool's free helpers or none (cpp/threads.h, ThreadPool): every answer is the one-thread
+    answer and every call returns."""
+    import threading
+    sc, o, d, ids, occ = _pool_case()
+    tr = tracer(sc, precision="float32", threads=2)
+    done = []
+
+    def work(k):
+        for _ in range(6):
+            if k % 2:
+                assert np.array_equal(tr.occluded(o, d, 0, np.inf), occ)
+            else:
+                assert np.array_equal(tr.intersect(o, d, 0, np.inf).prim_id, ids)
+        done.append(k)
+    # Daemon threads joined with a timeout: a pool that deadlocks fails the test, not the run.
+    ts = [threading.Thread(target=work, args=(k,), daemon=True) for k in range(4)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join(120)
+    assert not any(t.is_alive() for t in ts), "a concurrent batch did not return in 120 s"
+    assert sorted(done) == [0, 1, 2, 3]      # a failed comparison leaves its thread out
+
+
+def test_thread_pool_in_a_forked_child():
+    """A child forked after the pool's helpers started (multiprocessing's fork start method) has
+    none of them: its two-thread batches must still finish, with the one-thread answer."""
+    import multiprocessing
+    sc, o, d, ids, occ = _pool_case()
+    tr = tracer(sc, precision="float32", threads=2)
+    np.testing.assert_array_equal(tr.intersect(o, d, 0, np.inf).prim_id, ids)   # helpers running
+
+    def child():
+        ok = np.array_equal(tr.intersect(o, d, 0, np.inf).prim_id, ids)
+        ok &= np.array_equal(tracer(sc, precision="float32", threads=2).occluded(o, d, 0, np.inf), occ)
+        raise SystemExit(0 if ok else 3)
+    p = multiprocessing.get_context("fork").Process(target=child)
+    p.start()
+    p.join(120)
+    if p.is_alive():
+        p.kill()
+        pytest.fail("the forked child's batch did not finish in 120 s")
+    assert p.exitcode == 0
+
+
 def test_shade_threads_deterministic():
     rng = np.random.default_rng(41)
     b = SceneBuilder()

@@ -11,18 +11,26 @@
 // Per-worker accumulators (ray counts) are indexed by worker and summed by the caller; they are
 // integer sums, so their total does not depend on which worker took which chunk.
 //
-// threads == 0 means std::thread::hardware_concurrency(). Small batches run on the calling thread.
+// Worker 0 is the calling thread; the others are helpers borrowed from a persistent pool
+// (ThreadPool below), not threads started per call. threads == 0 means
+// std::thread::hardware_concurrency(). Small batches run on the calling thread alone.
 // The caller releases the GIL around parallel_for (nb::gil_scoped_release in bindings.cpp); fn must
-// not touch Python objects. An exception thrown by fn on a worker is rethrown on the caller.
+// not touch Python objects. An exception thrown by fn stops the other workers at their next chunk
+// and is rethrown on the caller.
 #pragma once
 
 #include <algorithm>
 #include <atomic>
+#include <condition_variable>
 #include <cstddef>
+#include <cstdint>
 #include <exception>
 #include <mutex>
+#include <new>
 #include <thread>
 #include <vector>
+
+#include <pthread.h>
 
 namespace rc {
 
@@ -34,42 +42,174 @@ inline int resolve_threads(int threads) {
     return hw ? int(hw) : 1;
 }
 
+// The helper threads parallel_for borrows (one pool per process, grown on demand, never shrunk,
+// never destroyed: the threads spin, then sleep on a condition variable between batches and end
+// with the process). A render calls parallel_for four times per tile, and a thread costs 33 to
+// 38 us to start and join on these machines: 11 ms of the 50 ms that the 640x480 Whitted render
+// spent tracing and shading on 2 threads, when every call started its own (docs/benchmarks.md,
+// stop 16).
+//
+// A Job lives on the calling thread's stack. Helpers join it under the pool mutex while it is
+// open and has places left (worker indices 1 .. workers - 1, handed out in joining order); the
+// caller works on it too (worker 0), then closes it and waits for the helpers that joined to
+// leave. Which helpers join, and when, changes only who computes which chunk, never a result.
+// Several callers at once (Python threads with the GIL released) each get the helpers that are
+// free; one that gets none does all its chunks itself. fn may call parallel_for again: the
+// inner call's caller is busy, so it runs inline or on other free helpers (no deadlock: nobody
+// waits for a helper that has not joined).
+class ThreadPool {
+  public:
+    struct Job {
+        void (*run)(void *, int);  // run(ctx, worker): takes chunks until none is left
+        void *ctx;
+        int places;                // helper places still free
+        int next_worker = 1;
+        bool open = true;
+        bool waiting = false;          // the caller sleeps on left_ until inside is 0
+        std::atomic<int> inside{0};    // helpers working on it now (read by the spinning caller)
+    };
+
+    static ThreadPool &instance() {
+        static ThreadPool *pool = [] {
+            ThreadPool *p = new ThreadPool;  // never destroyed: helpers may outlive statics
+            pthread_atfork(nullptr, nullptr, [] { instance().after_fork_in_child(); });
+            return p;
+        }();
+        return *pool;
+    }
+
+    // Runs job.run on the caller (worker 0) and on up to job.places helpers; returns when every
+    // helper that joined has left.
+    void run(Job &job) {
+        bool sleepers;
+        {
+            std::lock_guard<std::mutex> lock(m_);
+            for (; helpers_ < job.places; ++helpers_) std::thread([this] { helper(); }).detach();
+            jobs_.push_back(&job);
+            generation_.fetch_add(1, std::memory_order_release);
+            sleepers = sleeping_ > 0;
+        }
+        if (sleepers) wake_.notify_all();
+        job.run(job.ctx, 0);
+        {
+            std::lock_guard<std::mutex> lock(m_);
+            job.open = false;
+            jobs_.erase(std::find(jobs_.begin(), jobs_.end(), &job));
+        }
+        // The helpers still inside are on their last chunk: wait for them spinning first.
+        for (int i = 0; i < kSpin && job.inside.load(std::memory_order_acquire); ++i) cpu_relax();
+        if (job.inside.load(std::memory_order_acquire)) {
+            std::unique_lock<std::mutex> lock(m_);
+            job.waiting = true;
+            left_.wait(lock, [&] { return job.inside.load(std::memory_order_relaxed) == 0; });
+        }
+    }
+
+  private:
+    // Spin iterations before a thread sleeps: a pause takes 11 ns on these machines, so about
+    // 0.2 ms, longer than the Python work between two tiles. A helper woken from its sleep
+    // instead started a tile 10 to 30 us late (a virtual CPU woken from idle); the 640x480
+    // Whitted render on 2 threads took 66.0 ms with 4000 spins and 61.5 ms with 20000 (total
+    // render time, in-process A/B, docs/benchmarks.md stop 16). The caller spins as long for
+    // the helpers' last chunks.
+    static constexpr int kSpin = 20000;
+    static void cpu_relax() {
+#if defined(__x86_64__) || defined(__i386__)
+        __builtin_ia32_pause();
+#endif
+    }
+
+    Job *open_job() const {  // under m_
+        for (Job *j : jobs_)
+            if (j->open && j->places > 0) return j;
+        return nullptr;
+    }
+
+    // A forked child has none of the parent's threads (multiprocessing's fork start method): it
+    // starts with an empty pool. The mutex and condition variables are built afresh (the old ones
+    // may record the parent's helpers as waiters or, at worst, a holder) and the old ones leaked.
+    void after_fork_in_child() {
+        new (&m_) std::mutex;
+        new (&wake_) std::condition_variable;
+        new (&left_) std::condition_variable;
+        new (&jobs_) std::vector<Job *>;
+        helpers_ = 0;
+        sleeping_ = 0;
+    }
+
+    void helper() {
+        std::unique_lock<std::mutex> lock(m_);
+        for (;;) {
+            Job *job = open_job();
+            if (!job) {
+                // Spin until a new job is posted, then sleep; open_job is asked again under the
+                // lock before sleeping, so a job posted meanwhile is never missed.
+                const uint64_t seen = generation_.load(std::memory_order_relaxed);
+                lock.unlock();
+                for (int i = 0; i < kSpin && generation_.load(std::memory_order_acquire) == seen; ++i) cpu_relax();
+                lock.lock();
+                job = open_job();
+                if (!job) {
+                    ++sleeping_;
+                    wake_.wait(lock, [&] { return (job = open_job()) != nullptr; });
+                    --sleeping_;
+                }
+            }
+            --job->places;
+            job->inside.fetch_add(1, std::memory_order_relaxed);
+            const int w = job->next_worker++;
+            lock.unlock();
+            job->run(job->ctx, w);
+            lock.lock();
+            // Leaving is the helper's last touch of the job: the caller may return right after.
+            const bool waiting = job->waiting;
+            if (job->inside.fetch_sub(1, std::memory_order_release) == 1 && waiting) left_.notify_all();
+        }
+    }
+
+    std::mutex m_;
+    std::condition_variable wake_, left_;
+    std::vector<Job *> jobs_;
+    std::atomic<uint64_t> generation_{0};  // jobs posted so far (the spinning helpers watch it)
+    int helpers_ = 0;   // helper threads started (detached; they live as long as the process)
+    int sleeping_ = 0;  // helpers waiting on wake_
+};
+
 // fn(begin, end, worker) processes items [begin, end) on worker `worker` (0-based).
 // Returns the number of workers used (the size callers give their per-worker accumulators).
 template <typename Fn>
 inline int parallel_for(size_t n, int threads, Fn &&fn) {
     const size_t chunks = (n + kChunk - 1) / kChunk;
     const int workers = int(std::min<size_t>(size_t(resolve_threads(threads)), std::max<size_t>(chunks, 1)));
-    std::atomic<size_t> next{0};
-    auto run = [&](int w) {
-        for (size_t c; (c = next.fetch_add(1, std::memory_order_relaxed)) < chunks;)
-            fn(c * kChunk, std::min(n, (c + 1) * kChunk), w);
+    struct Ctx {
+        Fn &fn;
+        size_t n, chunks;
+        std::atomic<size_t> next{0};
+        std::exception_ptr error;
+        std::mutex error_mutex;
+    } ctx{fn, n, chunks};
+    auto run = [](void *p, int w) {
+        Ctx &c = *static_cast<Ctx *>(p);
+        try {
+            for (size_t k; (k = c.next.fetch_add(1, std::memory_order_relaxed)) < c.chunks;)
+                c.fn(k * kChunk, std::min(c.n, (k + 1) * kChunk), w);
+        } catch (...) {
+            // Stop the others at their next chunk; the first error is rethrown on the caller.
+            c.next.store(c.chunks, std::memory_order_relaxed);
+            std::lock_guard<std::mutex> lock(c.error_mutex);
+            if (!c.error) c.error = std::current_exception();
+        }
     };
     if (workers <= 1) {
-        run(0);
-        return 1;
+        run(&ctx, 0);
+    } else {
+        ThreadPool::Job job;
+        job.run = run;
+        job.ctx = &ctx;
+        job.places = workers - 1;
+        ThreadPool::instance().run(job);
     }
-    std::exception_ptr error;
-    std::mutex error_mutex;
-    std::vector<std::thread> pool;
-    pool.reserve(size_t(workers - 1));
-    for (int w = 1; w < workers; ++w)
-        pool.emplace_back([&, w] {
-            try {
-                run(w);
-            } catch (...) {
-                std::lock_guard<std::mutex> lock(error_mutex);
-                if (!error) error = std::current_exception();
-            }
-        });
-    try {
-        run(0);
-    } catch (...) {
-        std::lock_guard<std::mutex> lock(error_mutex);
-        if (!error) error = std::current_exception();
-    }
-    for (auto &t : pool) t.join();
-    if (error) std::rethrow_exception(error);
+    if (ctx.error) std::rethrow_exception(ctx.error);
     return workers;
 }
 
