@@ -99,7 +99,13 @@ class _CameraBase:
     def _validate_common(self):
         if self.world_from_camera is None:
             object.__setattr__(self, "world_from_camera", np.eye(4))
-        _rigid(self.world_from_camera)
+        # Decomposed once: a render asks for position and forward per tile (depth pass), and
+        # _rigid costs about 25 us. The matrix is kept as a read-only float64 copy, so that the
+        # cached frame cannot go stale.
+        m = np.array(self.world_from_camera, dtype=np.float64)
+        m.setflags(write=False)
+        object.__setattr__(self, "world_from_camera", m)
+        object.__setattr__(self, "_frame", _rigid(m))
         if not (isinstance(self.width, (int, np.integer)) and isinstance(self.height, (int, np.integer))):
             raise CameraError("width and height must be integers")
         if self.width < 1 or self.height < 1:
@@ -114,11 +120,11 @@ class _CameraBase:
 
     @property
     def rotation(self) -> np.ndarray:
-        return _rigid(self.world_from_camera)[0]
+        return self._frame[0].copy()
 
     @property
     def position(self) -> np.ndarray:
-        return _rigid(self.world_from_camera)[1]
+        return self._frame[1].copy()
 
     @property
     def forward(self) -> np.ndarray:
@@ -133,7 +139,8 @@ class _CameraBase:
     def depth(self, points: np.ndarray) -> np.ndarray:
         """Blender's Z pass: distance along the viewing axis (perspective, orthographic).
         ``rows_dot``, not ``rel @ forward``: no OpenBLAS call per tile (matrix3.py)."""
-        return rows_dot(np.asarray(points, float) - self.position, self.forward)
+        r, c = self._frame
+        return rows_dot(np.asarray(points, float) - c, -r[:, 2])
 
     @staticmethod
     def _xy(px, py, width, height):
