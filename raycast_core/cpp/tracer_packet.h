@@ -133,19 +133,47 @@ bool Tracer<Real>::packet_setup(const Ray<Real> *rays, unsigned mask, Packet<K> 
     return false;
 }
 
-// Per-ray RayPre / WatertightRay, built only where a leaf needs them (scalar divisions cost a
-// tenth of the packet time): spheres (spheres_in_leaf) and rays that do not share the dominant
-// axis (test_pack or the slot loop, ray by ray). Shared-axis packets test triangles with
-// leaf_packet_avx2, or ray by ray with test_pack on a PackRay built from the packet's sh rows;
-// both read only the packet.
+// Per-ray RayPre / WatertightRay, built only where a leaf needs them: spheres (spheres_in_leaf)
+// and rays that do not share the dominant axis (test_pack or the slot loop, ray by ray).
+// Shared-axis packets test triangles with leaf_packet_avx2, or ray by ray with test_pack on a
+// PackRay built from the packet's sh rows; both read only the packet. The quotients come from
+// the packet (make_packet's 1 / d and, shared axes, its shear rows: the same IEEE divisions, so
+// the same values as the RayPre and WatertightRay constructors); only rays of a packet without
+// shared axes divide again, for their shear. Dividing for every ray of every packet cost the
+// Whitted scene (spheres: every packet needs these) 7 % of its render (perf).
 template <typename Real>
 template <int K>
 void Tracer<Real>::per_ray_setup(const Ray<Real> *rays, const Packet<K> &P, RayPre<Real> *pre,
                                  WatertightRay<Real> *wr) const {
     if (!S_ && P.shared_axes) return;
-    for (int k = 0; k < K; ++k) {
-        pre[k] = RayPre<Real>(rays[k]);
-        wr[k] = WatertightRay<Real>(rays[k].o, rays[k].d);
+    if constexpr (std::is_same_v<Real, float>) {
+        for (int k = 0; k < K; ++k) {
+            RayPre<float> &r = pre[k];
+            r.o = rays[k].o;
+            r.d = rays[k].d;
+            r.inv_d = {P.inv[0][k], P.inv[1][k], P.inv[2][k]};
+            for (int i = 0; i < 3; ++i) r.neg[i] = std::signbit(r.inv_d[i]);
+            r.tmin = rays[k].tmin;
+            if (P.shared_axes) {
+                WatertightRay<float> &w = wr[k];
+                w.kx = P.kx;
+                w.ky = P.ky;
+                w.kz = P.kz;
+                w.ox = P.sh[0][k];
+                w.oy = P.sh[1][k];
+                w.oz = P.sh[2][k];
+                w.Sx = P.sh[3][k];
+                w.Sy = P.sh[4][k];
+                w.Sz = P.sh[5][k];
+            } else {
+                wr[k] = WatertightRay<float>(rays[k].o, rays[k].d);
+            }
+        }
+    } else {
+        for (int k = 0; k < K; ++k) {
+            pre[k] = RayPre<Real>(rays[k]);
+            wr[k] = WatertightRay<Real>(rays[k].o, rays[k].d);
+        }
     }
 }
 
