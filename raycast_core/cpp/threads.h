@@ -45,9 +45,9 @@ inline int resolve_threads(int threads) {
 // The helper threads parallel_for borrows (one pool per process, grown on demand, never shrunk,
 // never destroyed: the threads spin, then sleep on a condition variable between batches and end
 // with the process). A render calls parallel_for four times per tile, and a thread costs 33 to
-// 38 us to start and join on these machines: 11 ms of the 50 ms that the 640x480 Whitted render
-// spent tracing and shading on 2 threads, when every call started its own (docs/benchmarks.md,
-// stop 16).
+// 38 us to start and join on these machines: about 11 ms (320 calls) of the 50 ms that the
+// 640x480 Whitted render spent tracing and shading on 2 threads when every call started its own
+// (docs/benchmarks.md, stop 16).
 //
 // A Job lives on the calling thread's stack. Helpers join it under the pool mutex while it is
 // open and has places left (worker indices 1 .. workers - 1, handed out in joining order); the
@@ -108,10 +108,10 @@ class ThreadPool {
   private:
     // Spin iterations before a thread sleeps: a pause takes 11 ns on these machines, so about
     // 0.2 ms, longer than the Python work between two tiles. A helper woken from its sleep
-    // instead started a tile 10 to 30 us late (a virtual CPU woken from idle); the 640x480
-    // Whitted render on 2 threads took 66.0 ms with 4000 spins and 61.5 ms with 20000 (total
-    // render time, in-process A/B, docs/benchmarks.md stop 16). The caller spins as long for
-    // the helpers' last chunks.
+    // instead started a tile 10 to 30 us late (a virtual CPU woken from idle). The 640x480
+    // Whitted render on 2 threads took 65.0 ms with 0 spins, 59.5 with 4000 and 55.6 with 20000
+    // (whole render, best of 15, in-process A/B, docs/benchmarks.md stop 16). The caller spins
+    // as long for the helpers' last chunks.
     static constexpr int kSpin = 20000;
     static void cpu_relax() {
 #if defined(__x86_64__) || defined(__i386__)
