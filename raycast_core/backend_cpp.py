@@ -90,7 +90,10 @@ def camera_frame(camera) -> dict | None:
     """The frame vectors of a perspective or orthographic camera for ``_core`` (camera_rays.h);
     None for any other camera (panoramic ones keep camera.generate_rays)."""
     common = {"width": int(camera.width), "height": int(camera.height),
-              "clip_start": float(camera.clip_start), "clip_end": float(camera.clip_end)}
+              "clip_start": float(camera.clip_start), "clip_end": float(camera.clip_end),
+              # the depth pass (camera.depth): distance along depth_axis from depth_origin
+              "depth_origin": np.ascontiguousarray(camera.position, np.float64),
+              "depth_axis": np.ascontiguousarray(camera.forward, np.float64)}
     if type(camera) is PerspectiveCamera:
         e, c, a, b = camera.image_plane()
         return dict(common, kind=0, e=e, c=c, a=a, b=b, forward=np.ascontiguousarray(camera.forward))
@@ -110,6 +113,7 @@ class TileResult(NamedTuple):
     normal: np.ndarray      # (h*w, 3) float32, face-forwarded shading normal (0 on a miss)
     object_id: np.ndarray   # (h*w,) int32, -1 on a miss
     material: np.ndarray    # (h*w,) int32, -1 on a miss
+    depth: np.ndarray       # (h*w,) float64, camera.depth(position) (0 on a miss)
     counts: dict            # rays traced per kind
     seconds: dict           # camera_rays, trace_shade, reconstruct (each stage timed in C++)
 
@@ -250,10 +254,10 @@ class CppTracer:
         ``frame``: ``camera_frame(camera)``; ``rect``: (x0, y0, x1, y1)."""
         x0, y0, x1, y1 = (int(v) for v in rect)
         sl = _shadow_lights(plan, len(self.scene.lights))
-        rgba, hit, pos, nrm, obj, mat, counts, sec = self._core.render_tile(
+        rgba, hit, pos, nrm, obj, mat, depth, counts, sec = self._core.render_tile(
             frame, x0, y0, x1, y1, int(plan.samples), int(settings.seed),
             _FILTER[settings.pixel_filter], float(settings.filter_width), bool(settings.transparent_film),
             bool(plan.shadows), sl, bool(plan.reflection), bool(plan.refraction), _max_depth(plan))
-        return TileResult(rgba, hit, pos, nrm, obj, mat, {k: int(v) for k, v in counts.items()},
+        return TileResult(rgba, hit, pos, nrm, obj, mat, depth, {k: int(v) for k, v in counts.items()},
                           dict(zip(("camera_rays", "trace_shade", "reconstruct"), sec)))
 

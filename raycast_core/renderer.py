@@ -172,6 +172,8 @@ def render(scene: Scene, camera, settings: RenderSettings | None = None, on_tile
         # None for panoramic cameras and for Blackman-Harris filters wider than the C++ path
         # takes: the NumPy path.
         frame = camera_frame(camera) if tile_path_filter(settings) else None
+    # The object pass index per object, or None when every object's is 0 (the pass stays zero).
+    pass_index = scene.object_pass_index if np.any(scene.object_pass_index) else None
     for k, (x0, y0, x1, y1) in enumerate(tiles):
         if should_cancel is not None and should_cancel():
             result.cancelled = True
@@ -182,18 +184,20 @@ def render(scene: Scene, camera, settings: RenderSettings | None = None, on_tile
             for stage, sec in tr.seconds.items():
                 stats.times[stage] += sec
             _add_counts(stats, tr.counts)
-            hit, pos, nrm, obj, mat = tr.hit, tr.position, tr.normal, tr.object_id, tr.material
+            hit, nrm, obj, mat = tr.hit, tr.normal, tr.object_id, tr.material
+            tile_depth = tr.depth             # camera.depth(tr.position), computed in C++
             tile_rgba = tr.rgba
         else:
             hit, pos, nrm, obj, mat, tile_rgba = _numpy_tile(scene, camera, tracer, plan, settings, stats,
                                                              (x0, y0, x1, y1), margin, W, H)
+            tile_depth = camera.depth(pos)
         sl = (slice(y0, y1), slice(x0, x1))
-        depth[sl] = np.where(hit, camera.depth(pos), BACKGROUND_DEPTH).reshape(h, w)
+        depth[sl] = np.where(hit, tile_depth, BACKGROUND_DEPTH).reshape(h, w)
         normal[sl] = np.asarray(nrm, np.float32).reshape(h, w, 3)
         object_id[sl] = np.where(hit, obj, -1).reshape(h, w)
         material_index[sl] = np.where(hit, mat, -1).reshape(h, w)
-        pass_index = scene.object_pass_index[np.clip(obj, 0, None)] if len(scene.object_pass_index) else 0
-        object_index[sl] = np.where(hit, pass_index, 0).reshape(h, w)
+        if pass_index is not None:
+            object_index[sl] = np.where(hit, pass_index[np.clip(obj, 0, None)], 0).reshape(h, w)
         combined[sl] = tile_rgba
         if on_tile is not None:
             on_tile((k + 1) / len(tiles), (x0, y0, x1, y1), result)

@@ -172,9 +172,23 @@ def test_thread_count_and_packets_do_not_change_the_tile():
     a = t.render_tile(camera_frame(cam), (0, 0, 30, 20), plan, s)
     t.threads, t.packets = 2, False
     b = t.render_tile(camera_frame(cam), (0, 0, 30, 20), plan, s)
-    for x, y in zip(a[:6], b[:6]):
+    for x, y in zip(a[:7], b[:7]):
         assert np.array_equal(x, y)
     assert a.counts == b.counts
+
+
+@pytest.mark.parametrize("camera", ["perspective_shifted", "orthographic"])
+def test_render_tile_depth_is_camera_depth(camera):
+    """The depth pass computed in C++ (camera_rays.h depth_along) is camera.depth of the hit
+    positions, bit for bit in float64 (the float32 pass compared by _compare hides last-bit
+    differences), and 0 where the centre ray misses."""
+    scene, cams = cameras()
+    cam = cams[camera]                      # not axis-aligned: every product of the sum matters
+    s = rc.RenderSettings(samples=1)
+    tr = CppTracer(scene, s).render_tile(camera_frame(cam), (0, 0, 37, 23), rc.plan_effects(scene, s), s)
+    assert 0 < tr.hit.sum() < tr.hit.size
+    assert np.array_equal(tr.depth[tr.hit], cam.depth(tr.position[tr.hit]))
+    assert np.all(tr.depth[~tr.hit] == 0)
 
 
 def _mesh_and_lights_scene():
@@ -229,7 +243,7 @@ def test_packets_of_shadow_and_mirror_rays_do_not_change_the_tile(samples):
         n_packets = t.last_packet_rays
         t.threads, t.packets = 1, False
         b = t.render_tile(camera_frame(cam), rect, plan, s)
-        for x, y in zip(a[:6], b[:6]):
+        for x, y in zip(a[:7], b[:7]):
             assert np.array_equal(x, y)
         assert a.counts == b.counts and a.counts["shadow"] > 0 and a.counts["reflection"] > 0
         if t.bvh_info()["node_width"] == 8:   # the packet path applies (AVX2)
@@ -272,6 +286,8 @@ def _frame(**changes):
     (_frame(clip_end=math.inf), "'clip_end' must be finite"),
     (_frame(width="8"), "'width' must be a number"),
     (_frame(forward=-camera_frame(demo_scenes.whitted_scene(8, 6)[1])["forward"]), "in front of the eye"),
+    (_frame(depth_origin=None), "camera 'depth_origin' is missing"),
+    (_frame(depth_axis=np.array([0.0, 0.0, np.inf])), "camera 'depth_axis' contains"),
 ])
 def test_bad_camera_frames_are_refused(frame, match):
     with pytest.raises(ValueError, match=match):

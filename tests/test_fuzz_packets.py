@@ -134,6 +134,6 @@ def test_packets_shade_and_tile_like_ray_by_ray(seed):
     tile_plan = EffectPlan(shadows=plan.shadows, shadow_lights=plan.shadow_lights, reflection=plan.reflection,
                            refraction=plan.refraction, max_depth=plan.max_depth, samples=spp)
     ta, tb = both(lambda: tracer.render_tile(camera_frame(cam), rect, tile_plan, settings))
-    for x, y in zip(ta[:6], tb[:6]):
+    for x, y in zip(ta[:7], tb[:7]):
         np.testing.assert_array_equal(x, y)
     assert ta.counts == tb.counts

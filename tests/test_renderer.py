@@ -25,6 +25,24 @@ def backend(request):
     return request.param
 
 
+def test_object_index_pass(backend):
+    """The object index pass is each hit object's pass_index (0 on a miss), and all zero when
+    every pass_index is 0 (render skips the lookup then)."""
+    def scene_with(index):
+        b = rc.SceneBuilder()
+        b.add_material(rc.Material())
+        b.add_sphere((0, 0, 0), 1.0, object_id=b.add_object("ball", pass_index=index))
+        b.add_plane((0, 0, -1), (0, 0, 1), object_id=b.add_object("floor"))
+        b.add_light(rc.Light("point", position=(0, -4, 4), radiance=(50, 50, 50)))
+        return b.build()
+    cam = rc.PerspectiveCamera(world_from_camera=demo_scenes.look_at((0, -6, 0.5), (0, 0, 0.5)), width=24, height=18)
+    r = rc.render(scene_with(7), cam, _settings(backend))
+    ball, floor = r.object_id == 0, r.object_id == 1
+    assert ball.any() and floor.any() and (r.object_id == -1).any()
+    assert np.all(r.object_index[ball] == 7) and np.all(r.object_index[~ball] == 0)
+    assert not np.any(rc.render(scene_with(0), cam, _settings(backend)).object_index)
+
+
 def test_passes_shapes_and_background(backend):
     scene, cam = demo_scenes.whitted_scene(40, 30)   # finite floor: the sky shows at the top
     r = rc.render(scene, cam, _settings(backend, transparent_film=True))

@@ -28,7 +28,8 @@
 //   .render_tile(camera, x0, y0, x1, y1, samples, seed, filter_kind, filter_width, transparent,
 //                shadows, shadow_lights, reflection, refraction, max_depth)
 //        -> (rgba (h,w,4) f32, hit (P,), position (P,3) f64, normal (P,3) f32, object_id (P,),
-//            material (P,), counts dict, (seconds rays, trace, splat)); P = h*w pixels of the tile
+//            material (P,), depth (P,) f64, counts dict, (seconds rays, trace, splat)); P = h*w
+//            pixels of the tile
 // Ray arrays must be in the tracer precision (the Python wrapper converts).
 // Functions (bindings_film.h): pixel_samples(x0, y0, x1, y1, samples, seed) -> (px, py, rows, cols);
 //   camera_rays(camera, px, py) -> (origins, directions, tmin, tmax) float64;
@@ -311,12 +312,14 @@ public:
         auto pos = alloc<double>(3 * P, 0.0);
         auto object = alloc<int32_t>(P, -1);
         auto material = alloc<int32_t>(P, -1);
+        auto depth = alloc<double>(P, 0.0);
         out.rgba = rgba.get();
         out.normal = normal.get();
         out.hit = hit.get();
         out.pos = pos.get();
         out.object = object.get();
         out.material = material.get();
+        out.depth = depth.get();
         {
             nb::gil_scoped_release release;
             rc::render_tile(*tracer_, *shader_, cam, job, threads_, packets_, out);
@@ -325,7 +328,7 @@ public:
         const size_t h = size_t(job.tile.height()), w = size_t(job.tile.width());
         return nb::make_tuple(to_numpy(rgba, {h, w, 4}), to_numpy(hit, {P}), to_numpy(pos, {P, 3}),
                               to_numpy(normal, {P, 3}), to_numpy(object, {P}), to_numpy(material, {P}),
-                              counts_dict(out.counts),
+                              to_numpy(depth, {P}), counts_dict(out.counts),
                               nb::make_tuple(out.seconds[0], out.seconds[1], out.seconds[2]));
     }
 

@@ -231,7 +231,8 @@ Vec3<double> camera_vector(const nb::dict &cam, const char *key) {
 }
 
 // The camera dict of backend_cpp.camera_frame: kind 0 (perspective: e, c, a, b, forward) or 1
-// (orthographic: centre, right, up, direction, ex, ey), width, height, clip_start, clip_end.
+// (orthographic: centre, right, up, direction, ex, ey), width, height, clip_start, clip_end,
+// depth_origin, depth_axis.
 CameraFrame check_camera(const nb::dict &cam) {
     CameraFrame f;
     const double kind = camera_scalar(cam, "kind");
@@ -246,6 +247,8 @@ CameraFrame check_camera(const nb::dict &cam) {
     f.clip_start = camera_scalar(cam, "clip_start");
     f.clip_end = camera_scalar(cam, "clip_end");
     if (!(0 <= f.clip_start && f.clip_start < f.clip_end)) fail("camera clip range must satisfy 0 <= start < end");
+    f.depth_origin = camera_vector(cam, "depth_origin");
+    f.depth_axis = camera_vector(cam, "depth_axis");
     if (f.kind == kCameraPerspective) {
         f.e = camera_vector(cam, "e");
         f.c = camera_vector(cam, "c");

@@ -33,7 +33,17 @@ struct CameraFrame {
     // orthographic: shifted centre, unit right / up / view direction, extents ex, ey
     Vec3<double> centre, right, up, direction;
     double ex = 1, ey = 1;
+    // Either kind: the depth pass is the distance along depth_axis (the unit view axis) from
+    // depth_origin (the camera position), as camera.depth computes it (depth_along).
+    Vec3<double> depth_origin, depth_axis;
 };
+
+// camera.depth's rows_dot(p - origin, axis) = ((x0 a0 + x1 a1) + x2 a2) in float64, the same
+// operations in the same order (no contraction), so the same value bit for bit.
+inline double depth_along(const CameraFrame &f, const Vec3<double> &p) {
+    const Vec3<double> r = p - f.depth_origin;
+    return (r.x * f.depth_axis.x + r.y * f.depth_axis.y) + r.z * f.depth_axis.z;
+}
 
 // Perspective frames: whether the whole image plane lies in front of the eye along forward.
 // d . forward is affine in (x, y) over the image [0, 1]^2: positive at the four corners means

@@ -54,6 +54,7 @@ struct TileOutput {
     bool *hit = nullptr;
     double *pos = nullptr;
     int32_t *object = nullptr, *material = nullptr;
+    double *depth = nullptr;  // 1 per pixel: depth_along(camera, position), 0 on a miss
     RayCounts counts;
     size_t packet_rays = 0;
     std::array<double, 3> seconds{};  // rays, trace, splat
@@ -173,10 +174,13 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
         out.hit[i] = fh.hit;
         out.object[i] = fh.hit ? fh.object : -1;
         out.material[i] = fh.hit ? fh.material : -1;
+        Vec3<double> p;
         for (int k = 0; k < 3; ++k) {
-            out.pos[3 * i + k] = fh.hit ? double(fh.p[k]) : 0.0;
+            p[k] = fh.hit ? double(fh.p[k]) : 0.0;
+            out.pos[3 * i + k] = p[k];
             out.normal[3 * i + k] = fh.hit ? float(nrm[k]) : 0.f;
         }
+        out.depth[i] = fh.hit ? depth_along(cam, p) : 0.0;
     };
     // Shades the rays at trace positions [b, e) of `rays` (item = at(position)): sink(item,
     // radiance, first hit).
