@@ -99,13 +99,7 @@ class _CameraBase:
     def _validate_common(self):
         if self.world_from_camera is None:
             object.__setattr__(self, "world_from_camera", np.eye(4))
-        # Decomposed once: a render asks for position and forward per tile (depth pass), and
-        # _rigid costs about 25 us. The matrix is kept as a read-only float64 copy, so that the
-        # cached frame cannot go stale.
-        m = np.array(self.world_from_camera, dtype=np.float64)
-        m.setflags(write=False)
-        object.__setattr__(self, "world_from_camera", m)
-        object.__setattr__(self, "_frame", _rigid(m))
+        self._freeze_frame()
         if not (isinstance(self.width, (int, np.integer)) and isinstance(self.height, (int, np.integer))):
             raise CameraError("width and height must be integers")
         if self.width < 1 or self.height < 1:
@@ -117,6 +111,24 @@ class _CameraBase:
         pax, pay = self.pixel_aspect
         if not (pax > 0 and pay > 0 and math.isfinite(pax) and math.isfinite(pay)):
             raise CameraError("pixel aspect must be finite and > 0")
+
+    def _freeze_frame(self):
+        """Keeps world_from_camera as a read-only float64 array that owns its data, with its
+        decomposition (_frame): a render asks for position and forward per tile (depth pass), and
+        _rigid costs about 25 us. A matrix that already is such an array is kept as it is, so that
+        dataclasses.replace(camera) shares it (and the copies compare equal, as before)."""
+        m = np.asarray(self.world_from_camera, dtype=np.float64)
+        if m.flags.writeable or not m.flags.owndata:
+            m = m.copy()
+            m.setflags(write=False)
+        object.__setattr__(self, "world_from_camera", m)
+        object.__setattr__(self, "_frame", _rigid(m))
+
+    def __setstate__(self, state):
+        # pickle and copy rebuild the matrix writable, and a pickle from before the cache has no
+        # _frame: freeze it again.
+        self.__dict__.update(state)
+        self._freeze_frame()
 
     @property
     def rotation(self) -> np.ndarray:

@@ -183,3 +183,24 @@ def test_non_finite_shift_is_refused_for_perspective_and_orthographic():
     for cls in (rc.PerspectiveCamera, rc.OrthographicCamera):
         with pytest.raises(rc.CameraError, match="shift must be finite"):
             cls(width=4, height=3, shift_x=float("nan"))
+
+
+def test_world_from_camera_is_frozen_with_its_frame():
+    """The matrix is kept read-only with its cached decomposition (camera._frame): an in-place
+    write is refused, and pickle / copy / dataclasses.replace give cameras whose matrix is frozen
+    again and whose position and depth follow it."""
+    import copy
+    import dataclasses
+    import pickle
+    m = np.eye(4)
+    m[:3, 3] = (1.0, 2.0, 3.0)
+    cam = rc.PerspectiveCamera(world_from_camera=m, width=8, height=6)
+    m[:3, 3] = 9.0                            # the caller's array is copied, not kept
+    assert np.array_equal(cam.position, [1, 2, 3])
+    with pytest.raises(ValueError):
+        cam.world_from_camera[0, 3] = 5.0
+    p = np.array([[1.0, 2.0, 0.0]])
+    for c in (pickle.loads(pickle.dumps(cam)), copy.deepcopy(cam), copy.copy(cam), dataclasses.replace(cam)):
+        assert not c.world_from_camera.flags.writeable
+        assert np.array_equal(c.position, [1, 2, 3]) and np.array_equal(c.depth(p), cam.depth(p))
+    assert cam == dataclasses.replace(cam)

@@ -175,10 +175,11 @@ def _pool_case():
 def test_concurrent_callers_share_the_thread_pool():
     """Python threads calling one tracer at once (the GIL is released around the batch) each get
     the pool's free helpers or none (cpp/threads.h, ThreadPool): every answer is the one-thread
-    answer and every call returns."""
+    answer and every call returns. threads=4: up to three helpers join one job."""
     import threading
+    import time
     sc, o, d, ids, occ = _pool_case()
-    tr = tracer(sc, precision="float32", threads=2)
+    tr = tracer(sc, precision="float32", threads=4)
     done = []
 
     def work(k):
@@ -188,27 +189,35 @@ def test_concurrent_callers_share_the_thread_pool():
             else:
                 assert np.array_equal(tr.intersect(o, d, 0, np.inf).prim_id, ids)
         done.append(k)
-    # Daemon threads joined with a timeout: a pool that deadlocks fails the test, not the run.
+    # Daemon threads joined by one deadline: a pool that deadlocks fails the test, not the run.
     ts = [threading.Thread(target=work, args=(k,), daemon=True) for k in range(4)]
     for t in ts:
         t.start()
+    deadline = time.monotonic() + 120
     for t in ts:
-        t.join(120)
+        t.join(max(0.0, deadline - time.monotonic()))
     assert not any(t.is_alive() for t in ts), "a concurrent batch did not return in 120 s"
     assert sorted(done) == [0, 1, 2, 3]      # a failed comparison leaves its thread out
 
 
 def test_thread_pool_in_a_forked_child():
     """A child forked after the pool's helpers started (multiprocessing's fork start method) has
-    none of them: its two-thread batches must still finish, with the one-thread answer."""
+    none of them: its pool starts empty (pthread_atfork; otherwise it would count the parent's
+    helpers and wait on a mutex one of them may hold), starts its own helpers, and its two-thread
+    batches finish with the one-thread answer."""
     import multiprocessing
+    from raycast_core.backend_cpp import _core
     sc, o, d, ids, occ = _pool_case()
     tr = tracer(sc, precision="float32", threads=2)
     np.testing.assert_array_equal(tr.intersect(o, d, 0, np.inf).prim_id, ids)   # helpers running
+    assert _core.thread_pool_helpers() >= 1
 
     def child():
+        if _core.thread_pool_helpers() != 0:
+            raise SystemExit(4)
         ok = np.array_equal(tr.intersect(o, d, 0, np.inf).prim_id, ids)
         ok &= np.array_equal(tracer(sc, precision="float32", threads=2).occluded(o, d, 0, np.inf), occ)
+        ok &= _core.thread_pool_helpers() >= 1
         raise SystemExit(0 if ok else 3)
     p = multiprocessing.get_context("fork").Process(target=child)
     p.start()

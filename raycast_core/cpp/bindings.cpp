@@ -31,6 +31,7 @@
 //            material (P,), depth (P,) f64, counts dict, (seconds rays, trace, splat)); P = h*w
 //            pixels of the tile
 // Ray arrays must be in the tracer precision (the Python wrapper converts).
+// thread_pool_helpers() -> int: helper threads started by the pool (threads.h).
 // Functions (bindings_film.h): pixel_samples(x0, y0, x1, y1, samples, seed) -> (px, py, rows, cols);
 //   camera_rays(camera, px, py) -> (origins, directions, tmin, tmax) float64;
 //   splat(px, py, values, x0, y0, x1, y1, width, height, samples, filter_kind, filter_width) -> (h,w,4) f32.
@@ -465,6 +466,8 @@ NB_MODULE(_core, m) {
     m.doc() = "raycast_core C++ core: BVH ray tracing and Whitted shading (see docs/core-api.md)";
     m.def("version", []() { return "0.2.0"; });
     m.attr("MAX_FILTER_WIDTH") = kMaxFilterWidth;
+    // Helper threads the pool has started (threads.h; for tests: a forked child starts with none).
+    m.def("thread_pool_helpers", []() { return ThreadPool::instance().helpers(); });
     bind_tracer<float>(m, "Tracer32");
     bind_tracer<double>(m, "Tracer64");
     m.def("pixel_samples", &py_pixel_samples, nb::arg("x0"), nb::arg("y0"), nb::arg("x1"), nb::arg("y1"),

@@ -42,9 +42,10 @@ inline int resolve_threads(int threads) {
     return hw ? int(hw) : 1;
 }
 
-// The helper threads parallel_for borrows (one pool per process, grown on demand, never shrunk,
-// never destroyed: the threads spin, then sleep on a condition variable between batches and end
-// with the process). A render calls parallel_for four times per tile, and a thread costs 33 to
+// The helper threads parallel_for borrows (one pool per loaded copy of the extension, so one
+// per process in practice; grown on demand, never shrunk, never destroyed: the threads spin, then
+// sleep on a condition variable between batches and end with the process). Only as many helpers
+// as the machine has other cores spin; those beyond (threads > cores) sleep at once. A render calls parallel_for four times per tile, and a thread costs 33 to
 // 38 us to start and join on these machines: about 11 ms (320 calls) of the 50 ms that the
 // 640x480 Whitted render spent tracing and shading on 2 threads when every call started its own
 // (docs/benchmarks.md, stop 16).
@@ -72,10 +73,19 @@ class ThreadPool {
     static ThreadPool &instance() {
         static ThreadPool *pool = [] {
             ThreadPool *p = new ThreadPool;  // never destroyed: helpers may outlive statics
-            pthread_atfork(nullptr, nullptr, [] { instance().after_fork_in_child(); });
+            // The handler reaches the pool through for_fork(), set before it is registered: a
+            // fork during this initialisation must not wait on instance()'s guard.
+            for_fork() = p;
+            pthread_atfork(nullptr, nullptr, [] { for_fork()->after_fork_in_child(); });
             return p;
         }();
         return *pool;
+    }
+
+    // Helper threads started so far (tests: a forked child starts with none).
+    int helpers() {
+        std::lock_guard<std::mutex> lock(m_);
+        return helpers_;
     }
 
     // Runs job.run on the caller (worker 0) and on up to job.places helpers; returns when every
@@ -84,7 +94,10 @@ class ThreadPool {
         bool sleepers;
         {
             std::lock_guard<std::mutex> lock(m_);
-            for (; helpers_ < job.places; ++helpers_) std::thread([this] { helper(); }).detach();
+            for (; helpers_ < job.places; ++helpers_) {
+                const int spin = helpers_ < spinners_ ? kSpin : 0;
+                std::thread([this, spin] { helper(spin); }).detach();
+            }
             jobs_.push_back(&job);
             generation_.fetch_add(1, std::memory_order_release);
             sleepers = sleeping_ > 0;
@@ -119,6 +132,11 @@ class ThreadPool {
 #endif
     }
 
+    static ThreadPool *&for_fork() {
+        static ThreadPool *p = nullptr;
+        return p;
+    }
+
     Job *open_job() const {  // under m_
         for (Job *j : jobs_)
             if (j->open && j->places > 0) return j;
@@ -137,7 +155,8 @@ class ThreadPool {
         sleeping_ = 0;
     }
 
-    void helper() {
+    // spin: kSpin, or 0 for the helpers beyond the machine's other cores.
+    void helper(int spin) {
         std::unique_lock<std::mutex> lock(m_);
         for (;;) {
             Job *job = open_job();
@@ -146,7 +165,7 @@ class ThreadPool {
                 // lock before sleeping, so a job posted meanwhile is never missed.
                 const uint64_t seen = generation_.load(std::memory_order_relaxed);
                 lock.unlock();
-                for (int i = 0; i < kSpin && generation_.load(std::memory_order_acquire) == seen; ++i) cpu_relax();
+                for (int i = 0; i < spin && generation_.load(std::memory_order_acquire) == seen; ++i) cpu_relax();
                 lock.lock();
                 job = open_job();
                 if (!job) {
@@ -172,6 +191,8 @@ class ThreadPool {
     std::vector<Job *> jobs_;
     std::atomic<uint64_t> generation_{0};  // jobs posted so far (the spinning helpers watch it)
     int helpers_ = 0;   // helper threads started (detached; they live as long as the process)
+    // Helpers that spin: the other cores (hardware_concurrency - 1; all of them if unknown).
+    const int spinners_ = std::thread::hardware_concurrency() ? int(std::thread::hardware_concurrency()) - 1 : 1 << 30;
     int sleeping_ = 0;  // helpers waiting on wake_
 };
 
