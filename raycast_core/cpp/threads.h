@@ -45,10 +45,10 @@ inline int resolve_threads(int threads) {
 // The helper threads parallel_for borrows (one pool per loaded copy of the extension, so one
 // per process in practice; grown on demand, never shrunk, never destroyed: the threads spin, then
 // sleep on a condition variable between batches and end with the process). Only as many helpers
-// as the machine has other cores spin; those beyond (threads > cores) sleep at once. A render calls parallel_for four times per tile, and a thread costs 33 to
-// 38 us to start and join on these machines: about 11 ms (320 calls) of the 50 ms that the
-// 640x480 Whitted render spent tracing and shading on 2 threads when every call started its own
-// (docs/benchmarks.md, stop 16).
+// as the machine has other cores spin; those beyond (threads > cores) sleep at once. A render
+// calls parallel_for four times per tile, and a thread costs 33 to 38 us to start and join on
+// these machines: about 11 ms (320 calls) of the 50 ms that the 640x480 Whitted render spent
+// tracing and shading on 2 threads when every call started its own (docs/benchmarks.md, stop 16).
 //
 // A Job lives on the calling thread's stack. Helpers join it under the pool mutex while it is
 // open and has places left (worker indices 1 .. workers - 1, handed out in joining order); the
@@ -191,8 +191,9 @@ class ThreadPool {
     std::vector<Job *> jobs_;
     std::atomic<uint64_t> generation_{0};  // jobs posted so far (the spinning helpers watch it)
     int helpers_ = 0;   // helper threads started (detached; they live as long as the process)
-    // Helpers that spin: the other cores (hardware_concurrency - 1; all of them if unknown).
-    const int spinners_ = std::thread::hardware_concurrency() ? int(std::thread::hardware_concurrency()) - 1 : 1 << 30;
+    // Helpers that spin: one per other core (hardware_concurrency - 1; all of them if unknown).
+    const int spinners_ = std::thread::hardware_concurrency() ? int(std::thread::hardware_concurrency()) - 1
+                                                              : 1 << 30;
     int sleeping_ = 0;  // helpers waiting on wake_
 };
 
