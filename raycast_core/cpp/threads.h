@@ -42,6 +42,12 @@ inline int resolve_threads(int threads) {
     return hw ? int(hw) : 1;
 }
 
+// The number of workers parallel_for(n, threads, ...) will use (to size per-worker accumulators).
+inline int parallel_workers(size_t n, int threads) {
+    const size_t chunks = (n + kChunk - 1) / kChunk;
+    return int(std::min<size_t>(size_t(resolve_threads(threads)), std::max<size_t>(chunks, 1)));
+}
+
 // The helper threads parallel_for borrows (one pool per loaded copy of the extension, so one
 // per process in practice; grown on demand, never shrunk, never destroyed: the threads spin, then
 // sleep on a condition variable between batches and end with the process). Only as many helpers
@@ -202,7 +208,7 @@ class ThreadPool {
 template <typename Fn>
 inline int parallel_for(size_t n, int threads, Fn &&fn) {
     const size_t chunks = (n + kChunk - 1) / kChunk;
-    const int workers = int(std::min<size_t>(size_t(resolve_threads(threads)), std::max<size_t>(chunks, 1)));
+    const int workers = parallel_workers(n, threads);
     struct Ctx {
         Fn &fn;
         size_t n, chunks;
@@ -233,12 +239,6 @@ inline int parallel_for(size_t n, int threads, Fn &&fn) {
     }
     if (ctx.error) std::rethrow_exception(ctx.error);
     return workers;
-}
-
-// The number of workers parallel_for(n, threads, ...) will use (to size per-worker accumulators).
-inline int parallel_workers(size_t n, int threads) {
-    const size_t chunks = (n + kChunk - 1) / kChunk;
-    return int(std::min<size_t>(size_t(resolve_threads(threads)), std::max<size_t>(chunks, 1)));
 }
 
 }  // namespace rc
