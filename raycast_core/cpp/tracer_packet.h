@@ -145,34 +145,28 @@ template <typename Real>
 template <int K>
 void Tracer<Real>::per_ray_setup(const Ray<Real> *rays, const Packet<K> &P, RayPre<Real> *pre,
                                  WatertightRay<Real> *wr) const {
+    static_assert(std::is_same_v<Real, float>, "packets are float32 only (packet_setup)");
     if (!S_ && P.shared_axes) return;
-    if constexpr (std::is_same_v<Real, float>) {
-        for (int k = 0; k < K; ++k) {
-            RayPre<float> &r = pre[k];
-            r.o = rays[k].o;
-            r.d = rays[k].d;
-            r.inv_d = {P.inv[0][k], P.inv[1][k], P.inv[2][k]};
-            for (int i = 0; i < 3; ++i) r.neg[i] = std::signbit(r.inv_d[i]);
-            r.tmin = rays[k].tmin;
-            if (P.shared_axes) {
-                WatertightRay<float> &w = wr[k];
-                w.kx = P.kx;
-                w.ky = P.ky;
-                w.kz = P.kz;
-                w.ox = P.sh[0][k];
-                w.oy = P.sh[1][k];
-                w.oz = P.sh[2][k];
-                w.Sx = P.sh[3][k];
-                w.Sy = P.sh[4][k];
-                w.Sz = P.sh[5][k];
-            } else {
-                wr[k] = WatertightRay<float>(rays[k].o, rays[k].d);
-            }
-        }
-    } else {
-        for (int k = 0; k < K; ++k) {
-            pre[k] = RayPre<Real>(rays[k]);
-            wr[k] = WatertightRay<Real>(rays[k].o, rays[k].d);
+    for (int k = 0; k < K; ++k) {
+        RayPre<float> &r = pre[k];
+        r.o = rays[k].o;
+        r.d = rays[k].d;
+        r.inv_d = {P.inv[0][k], P.inv[1][k], P.inv[2][k]};
+        for (int i = 0; i < 3; ++i) r.neg[i] = std::signbit(r.inv_d[i]);
+        r.tmin = rays[k].tmin;
+        if (P.shared_axes) {
+            WatertightRay<float> &w = wr[k];
+            w.kx = P.kx;
+            w.ky = P.ky;
+            w.kz = P.kz;
+            w.ox = P.sh[0][k];
+            w.oy = P.sh[1][k];
+            w.oz = P.sh[2][k];
+            w.Sx = P.sh[3][k];
+            w.Sy = P.sh[4][k];
+            w.Sz = P.sh[5][k];
+        } else {
+            wr[k] = WatertightRay<float>(rays[k].o, rays[k].d);
         }
     }
 }
