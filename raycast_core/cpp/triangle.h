@@ -72,16 +72,32 @@ struct WatertightRay {
     Real Sx, Sy, Sz;
 
     WatertightRay() = default;
+    // kz = max_component_index(|d|) (the same comparisons, so the same axis on ties and NaN),
+    // selected without branches and applied through indexed arrays: for incoherent rays the axis
+    // is random, and the branchy form (one code path per axis) mispredicted about every other ray.
     WatertightRay(const Vec3<Real> &o, const Vec3<Real> &d) {
-        kz = max_component_index(vabs(d));
-        kx = kz + 1 == 3 ? 0 : kz + 1;
-        ky = kx + 1 == 3 ? 0 : kx + 1;
-        ox = o[kx];
-        oy = o[ky];
-        oz = o[kz];
-        Sx = -d[kx] / d[kz];
-        Sy = -d[ky] / d[kz];
-        Sz = Real(1) / d[kz];
+        const Real ov[3] = {o.x, o.y, o.z}, dv[3] = {d.x, d.y, d.z};
+        const Real ax = std::abs(d.x), ay = std::abs(d.y), az = std::abs(d.z);
+        const int x_over_y = ax > ay;
+        const Real m = x_over_y ? ax : ay;
+        kz = 2 - int(m > az) * (1 + x_over_y);  // m > az ? (x_over_y ? 0 : 1) : 2
+#if defined(__GNUC__)
+        // Hides kz's origin from the optimiser, which otherwise splits the rest back into one
+        // branch per axis (GCC 12 did).
+        asm("" : "+r"(kz));
+#endif
+        kx = kz + 1 - 3 * int(kz == 2);  // (kz + 1) mod 3
+#if defined(__GNUC__)
+        asm("" : "+r"(kx));
+#endif
+        ky = kx + 1 - 3 * int(kx == 2);
+        ox = ov[kx];
+        oy = ov[ky];
+        oz = ov[kz];
+        const Real dz = dv[kz];
+        Sx = -dv[kx] / dz;
+        Sy = -dv[ky] / dz;
+        Sz = Real(1) / dz;
     }
 };
 
