@@ -1,7 +1,14 @@
 // threads.h - runs a batch of independent rays on several threads, chunk by chunk.
 //
-// parallel_for(n, threads, fn) splits [0, n) into contiguous chunks of kChunk items; each worker
-// takes the next chunk from a shared counter until none is left (dynamic scheduling). A static
+// parallel_for(n, threads, fn) splits [0, n) into contiguous chunks of kChunk items, and the
+// chunks into one contiguous part per worker. Each worker takes the next chunk of its own part
+// from that part's counter until it is used up, then the next chunks of the other parts (dynamic
+// scheduling: a worker that finishes early helps the others). Contiguous parts keep each core's
+// caches on its own region of a batch, as N processes each tracing 1/N of it do: with one shared
+// counter both cores worked on neighbouring chunks of the same rows, and so on the same BVH
+// nodes, one cached copy in each core's L2. Measured on 2 threads (in-process A/B, vs_embree
+// batches): 1M-triangle reflection +4 %, 100k reflection +3.5 to 5 %, primary and shadow +1 to
+// 2.5 % (docs/benchmarks.md, stop 17). A static
 // round-robin split left one worker idle when the cost of a tile's rows is uneven: with 32-pixel
 // tile rows (16 spp = 2 chunks per row) worker 0 got every left half and worker 1 every right
 // half, and a tile at the image border whose right half sees only the background ran no faster
@@ -25,6 +32,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <exception>
+#include <memory>
 #include <mutex>
 #include <new>
 #include <thread>
@@ -209,21 +217,46 @@ template <typename Fn>
 inline int parallel_for(size_t n, int threads, Fn &&fn) {
     const size_t chunks = (n + kChunk - 1) / kChunk;
     const int workers = parallel_workers(n, threads);
+    // One part of the chunks per worker, in order: worker w starts on part w, then takes the next
+    // chunks of parts w + 1, w + 2, ... (cyclically) when its own is done. A counter may run past
+    // its part's end (every worker that finds it used up adds one); each part has its own cache
+    // line, so the workers' counters do not share one.
+    struct alignas(64) Part {
+        std::atomic<size_t> next{0};
+        size_t end = 0;
+    };
     struct Ctx {
         Fn &fn;
-        size_t n, chunks;
-        std::atomic<size_t> next{0};
+        size_t n;
+        int parts;
+        Part *part;
         std::exception_ptr error;
         std::mutex error_mutex;
-    } ctx{fn, n, chunks};
+    };
+    constexpr int kLocalParts = 8;
+    Part local[kLocalParts];
+    std::unique_ptr<Part[]> heap;
+    Part *part = local;
+    if (workers > kLocalParts) {
+        heap.reset(new Part[size_t(workers)]);
+        part = heap.get();
+    }
+    for (int p = 0; p < workers; ++p) {
+        part[p].next.store(chunks * size_t(p) / size_t(workers), std::memory_order_relaxed);
+        part[p].end = chunks * size_t(p + 1) / size_t(workers);
+    }
+    Ctx ctx{fn, n, workers, part, {}, {}};
     auto run = [](void *p, int w) {
         Ctx &c = *static_cast<Ctx *>(p);
         try {
-            for (size_t k; (k = c.next.fetch_add(1, std::memory_order_relaxed)) < c.chunks;)
-                c.fn(k * kChunk, std::min(c.n, (k + 1) * kChunk), w);
+            for (int i = 0; i < c.parts; ++i) {
+                Part &q = c.part[(w + i) % c.parts];
+                for (size_t k; (k = q.next.fetch_add(1, std::memory_order_relaxed)) < q.end;)
+                    c.fn(k * kChunk, std::min(c.n, (k + 1) * kChunk), w);
+            }
         } catch (...) {
             // Stop the others at their next chunk; the first error is rethrown on the caller.
-            c.next.store(c.chunks, std::memory_order_relaxed);
+            for (int i = 0; i < c.parts; ++i) c.part[i].next.store(c.part[i].end, std::memory_order_relaxed);
             std::lock_guard<std::mutex> lock(c.error_mutex);
             if (!c.error) c.error = std::current_exception();
         }
