@@ -46,6 +46,20 @@ def best_interleaved(fns: dict, repeats: int) -> dict:
     return best
 
 
+def warmed(fn):
+    """fn timed right after one untimed call of itself (a float: best_interleaved uses it as the
+    time): each contender of an interleaved round then starts as it would in a run of its own,
+    its caches, branch predictors and helper threads warm. Without it, a contender that follows
+    another one's run starts cold (measured: 2 to 5 % slower on 2 threads; docs/benchmarks.md,
+    stop 17)."""
+    def run():
+        fn()
+        t0 = time.perf_counter()
+        r = fn()
+        return r if isinstance(r, float) else time.perf_counter() - t0
+    return run
+
+
 def plot_figure(name: str, draw) -> str | None:
     """draw(plt) -> figure, saved as OUT_DIR/name (save_figure); None, with a message, when
     matplotlib is missing (the tables are written anyway)."""

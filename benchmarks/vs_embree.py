@@ -13,7 +13,9 @@ differing rays is printed). Embree is driven through embreex's single-ray API (r
 rtcOccluded1 in a Cython loop); embreex holds the GIL in run() (measured: two Python
 threads are slower than one), so Embree on N threads = N worker processes, each with its own scene,
 tracing 1/N of the batch at the same moment (rate = rays / slowest worker, IPC excluded). Embree builds with its own TBB pool (all
-cores; embreex exposes no device config), ours with the tracer's thread count.
+cores; embreex exposes no device config), ours with the tracer's thread count. Each timed trace,
+ours or Embree's, follows an untimed trace of the same batch by the same contender (warm caches
+and threads; common.warmed).
 
     .venv/bin/python benchmarks/vs_embree.py [--tiny] [--sizes 1000 100000] [--res 512]
 """
@@ -25,7 +27,7 @@ import threading
 
 import numpy as np
 
-from common import best_interleaved, best_time, machine, markdown_table, mesh_scene, ray_batches, write_out
+from common import best_interleaved, best_time, machine, markdown_table, mesh_scene, ray_batches, warmed, write_out
 
 
 def embree_available() -> bool:
@@ -78,6 +80,7 @@ def _worker_trace(job):
     o, d, t1, occl, output, reps, barrier_t = job
     while time.time() < barrier_t:  # start both workers together
         pass
+    _WORKER["emb"].run(o, d, t1, occl, 1, output)  # untimed, as common.warmed does for the others
     best = np.inf
     for _ in range(reps):
         t0 = time.perf_counter()
@@ -179,7 +182,9 @@ def main(argv=None) -> int:
                         else:
                             tracer.intersect(o, d, t0, t1)
                         tracer.packets = True
-                    return fn
+                    return warmed(fn)
+                # Every timed call follows an untimed one of the same contender (common.warmed;
+                # the Embree workers do the same in _worker_trace).
                 fns = {"ids": ours("ids", True), "ids 1by1": ours("ids", False)}
                 if not occl:
                     fns["full"] = ours("full", True)
@@ -188,9 +193,9 @@ def main(argv=None) -> int:
                     e_hit = emb.run(o, d, t1, occl, 1) != -1
                     diff = int(np.sum(e_hit != ours_hit))
                     if th == 1:
-                        fns["e ids"] = lambda: emb.run(o, d, t1, occl, 1)  # noqa: E731
+                        fns["e ids"] = warmed(lambda: emb.run(o, d, t1, occl, 1))
                         if not occl:
-                            fns["e full"] = lambda: emb.run(o, d, t1, occl, 1, True)  # noqa: E731
+                            fns["e full"] = warmed(lambda: emb.run(o, d, t1, occl, 1, True))
                     else:  # embreex holds the GIL in run(): th processes
                         fns["e ids"] = lambda: pools[th].seconds(o, d, t1, occl)  # noqa: E731
                         if not occl:
