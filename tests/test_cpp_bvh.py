@@ -228,6 +228,44 @@ def test_thread_pool_in_a_forked_child():
     assert p.exitcode == 0
 
 
+_DAEMON_AT_EXIT = """
+import sys, threading, time
+import numpy as np
+from raycast_core import Material, RenderSettings, SceneBuilder
+from raycast_core.backend_cpp import CppTracer
+b = SceneBuilder()
+b.add_material(Material())
+b.add_object("quad")
+b.add_mesh(np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0.0]]), np.array([[0, 1, 2], [0, 2, 3]]))
+tr = CppTracer(b.build(), RenderSettings(threads=int(sys.argv[1])))
+rng = np.random.default_rng(3)
+o = np.tile([0.0, 0.0, 5.0], (1000, 1)).astype(np.float32)
+d = rng.normal(size=(1000, 3)).astype(np.float32)
+d /= np.linalg.norm(d, axis=1, keepdims=True)
+def work():  # short calls, so that one returns while the interpreter shuts down
+    while True:
+        tr.intersect_ids(o, d, 0.0, np.inf)
+        tr.occluded(o, d, 0.0, np.inf)
+threading.Thread(target=work, daemon=True).start()
+time.sleep(0.3)
+"""
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_daemon_thread_in_a_core_call_at_interpreter_exit(threads):
+    """A daemon thread that comes back from a core call while the interpreter shuts down is ended
+    by Python inside the GIL re-acquire (pthread_exit); the process must still exit normally
+    (bindings_gil.h). With nb::gil_scoped_release every run aborted: "terminate called without an
+    active exception", exit status 134. Timing-dependent, so it runs several times."""
+    import subprocess
+    import sys
+    # -P as in this process (scripts/sanitize.sh): the same raycast_core._core is imported.
+    cmd = [sys.executable] + (["-P"] if sys.flags.safe_path else []) + ["-c", _DAEMON_AT_EXIT, str(threads)]
+    for _ in range(4):
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0 and "terminate" not in r.stderr, (r.returncode, r.stderr[-2000:])
+
+
 def test_shade_threads_deterministic():
     rng = np.random.default_rng(41)
     b = SceneBuilder()

@@ -51,6 +51,7 @@
 namespace nb = nanobind;
 using namespace rc;
 
+#include "bindings_gil.h"
 #include "bindings_arrays.h"
 #include "bindings_film.h"
 
@@ -162,7 +163,7 @@ public:
         require_finite(v.world_color, 3, "world_color");
 
         {
-            nb::gil_scoped_release release;  // the BVH build is pure C++
+            ReleaseGil release;  // the BVH build is pure C++
             tracer_ = std::make_unique<Tracer<Real>>(s, opt, two_level || reuse, reuse ? reuse->tracer_.get() : nullptr);
             shader_ = std::make_unique<Shader<Real>>(*tracer_, v);
         }
@@ -185,7 +186,7 @@ public:
         auto mat = alloc<int32_t>(n, -1);
         std::vector<size_t> np(size_t(parallel_workers(n, threads_)), 0);
         {
-            nb::gil_scoped_release release;
+            ReleaseGil release;
             parallel_for(n, threads_, [&](size_t b, size_t e, int w) {
                 np[size_t(w)] += intersect_batch(*tracer_, b, e, m, packets_, [&](size_t i) { return ray_at(r, i); },
                                 [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
@@ -221,7 +222,7 @@ public:
         auto prim = alloc<int32_t>(n, -1);
         std::vector<size_t> np(size_t(parallel_workers(n, threads_)), 0);
         {
-            nb::gil_scoped_release release;
+            ReleaseGil release;
             parallel_for(n, threads_, [&](size_t b, size_t e, int w) {
                 np[size_t(w)] += intersect_batch(*tracer_, b, e, m, packets_, [&](size_t i) { return ray_at(r, i); },
                                 [&](size_t i, const Ray<Real> &, const HitRecord<Real> &rec) {
@@ -241,7 +242,7 @@ public:
         auto out = alloc<bool>(r.n, false);
         std::vector<size_t> np(size_t(parallel_workers(r.n, threads_)), 0);
         {
-            nb::gil_scoped_release release;
+            ReleaseGil release;
             parallel_for(r.n, threads_, [&](size_t b, size_t e, int w) {
                 np[size_t(w)] += occluded_batch(*tracer_, b, e, m, packets_, [&](size_t i) { return ray_at(r, i); }, out.get());
             });
@@ -265,7 +266,7 @@ public:
         std::vector<RayCounts> counts(size_t(parallel_workers(n, threads_)));
         std::vector<size_t> np(counts.size(), 0);
         {
-            nb::gil_scoped_release release;
+            ReleaseGil release;
             parallel_for(n, threads_, [&](size_t b, size_t e, int w) {
                 // Camera rays in packets where they apply (the same hits as ray by ray).
                 np[size_t(w)] += shade_camera_rays(*tracer_, *shader_, b, e, packets_, plan, counts[size_t(w)],
@@ -322,7 +323,7 @@ public:
         out.material = material.get();
         out.depth = depth.get();
         {
-            nb::gil_scoped_release release;
+            ReleaseGil release;
             rc::render_tile(*tracer_, *shader_, cam, job, threads_, packets_, out);
         }
         last_packet_rays_ = out.packet_rays;

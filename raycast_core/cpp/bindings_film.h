@@ -22,7 +22,7 @@ nb::tuple py_pixel_samples(int64_t x0, int64_t y0, int64_t x1, int64_t y1, int s
     auto rows = alloc<int64_t>(N, 0);
     auto cols = alloc<int64_t>(N, 0);
     {
-        nb::gil_scoped_release release;
+        ReleaseGil release;
         std::vector<std::pair<double, int>> order;
         rect_samples(r, n, seed, 0, r.pixels(), px.get(), py.get(), order);
         for (size_t i = 0; i < N; ++i) {
@@ -47,7 +47,7 @@ nb::tuple py_camera_rays(const nb::dict &camera, const AnyArray &px, const AnyAr
     auto t0 = alloc<double>(N, 0.0);
     auto t1 = alloc<double>(N, 0.0);
     {
-        nb::gil_scoped_release release;
+        ReleaseGil release;
         for (size_t i = 0; i < N; ++i) {
             const CameraRay r = camera_ray(cam, x[i], y[i]);
             for (int k = 0; k < 3; ++k) { o[3 * i + k] = r.o[k]; d[3 * i + k] = r.d[k]; }
@@ -77,7 +77,7 @@ nb::ndarray<nb::numpy, float> py_splat(const AnyArray &px, const AnyArray &py, c
     require_finite_values(y, size_t(N), "py");
     auto out = alloc<float>(4 * tile.pixels(), 0.f);
     {
-        nb::gil_scoped_release release;
+        ReleaseGil release;
         splat_tile(f, ext, tile, n, x, y, v, out.get(), 1);
     }
     return to_numpy(out, {size_t(tile.height()), size_t(tile.width()), 4});

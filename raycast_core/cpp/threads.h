@@ -21,7 +21,7 @@
 // Worker 0 is the calling thread; the others are helpers borrowed from a persistent pool
 // (ThreadPool below), not threads started per call. threads == 0 means
 // std::thread::hardware_concurrency(). Small batches run on the calling thread alone.
-// The caller releases the GIL around parallel_for (nb::gil_scoped_release in bindings.cpp); fn must
+// The caller releases the GIL around parallel_for (ReleaseGil, bindings_gil.h); fn must
 // not touch Python objects. An exception thrown by fn stops the other workers at their next chunk
 // and is rethrown on the caller.
 #pragma once
