@@ -71,8 +71,9 @@ class EmbreeRunner:
 _WORKER = {}
 
 
-def _worker_init(verts, faces):
+def _worker_init(verts, faces, barrier):
     _WORKER["emb"] = EmbreeRunner(verts, faces)
+    _WORKER["barrier"] = barrier
 
 
 def _worker_trace(job):
@@ -83,6 +84,10 @@ def _worker_trace(job):
     _WORKER["emb"].run(o, d, t1, occl, 1, output)  # untimed, as common.warmed does for the others
     best = np.inf
     for _ in range(reps):
+        # Every timed run starts together again: the workers' halves of a batch differ in cost
+        # (the shadow batch's two halves: 4 % and 26 % of rays into the sphere), so after the
+        # warm-up the slower one would otherwise run partly alone, with the machine to itself.
+        _WORKER["barrier"].wait(timeout=120)
         t0 = time.perf_counter()
         _WORKER["emb"].run(o, d, t1, occl, 1, output)
         best = min(best, time.perf_counter() - t0)
@@ -96,7 +101,9 @@ class EmbreePool:
     def __init__(self, verts, faces, n):
         import multiprocessing as mp
         self.n = n
-        self.pool = mp.get_context("fork").Pool(n, _worker_init, (verts, faces))
+        ctx = mp.get_context("fork")
+        # One task per worker (pool.map's chunks of 1): each waits for the others at the barrier.
+        self.pool = ctx.Pool(n, _worker_init, (verts, faces, ctx.Barrier(n)))
 
     def seconds(self, o, d, t1, occl, output=False):
         """One timed run: seconds of the slowest worker (each traces its 1/N at the same moment)."""
@@ -106,7 +113,7 @@ class EmbreePool:
         import time
         parts = np.array_split(np.arange(len(o)), self.n)
         start = time.time() + 0.2
-        ts = self.pool.map(_worker_trace, [(o[i], d[i], t1[i], occl, output, reps, start) for i in parts])
+        ts = self.pool.map(_worker_trace, [(o[i], d[i], t1[i], occl, output, reps, start) for i in parts], chunksize=1)
         return len(o) / max(ts) / 1e6
 
     def close(self):

@@ -256,7 +256,7 @@ def test_daemon_thread_in_a_core_call_at_interpreter_exit(threads):
     """A daemon thread that comes back from a core call while the interpreter shuts down is ended
     by Python inside the GIL re-acquire (pthread_exit); the process must still exit normally
     (bindings_gil.h). With nb::gil_scoped_release every run aborted: "terminate called without an
-    active exception", exit status 134. Timing-dependent, so it runs several times."""
+    active exception", SIGABRT (return code -6). Timing-dependent, so it runs several times."""
     import subprocess
     import sys
     # -P as in this process (scripts/sanitize.sh): the same raycast_core._core is imported.

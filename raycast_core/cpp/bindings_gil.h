@@ -11,6 +11,12 @@
 // this point: nanobind's dispatcher catches (...) without rethrowing, which glibc turns into an
 // abort too. Nothing after the destructor runs in that thread, and the thread holds no GIL
 // (CPython drops it before pthread_exit), so the main thread's shutdown goes on.
+// The price, as in Python 3.14: code that joins such a thread after finalisation began (an
+// embedding application's own thread, or one cancelled with pthread_cancel, whose unwind is
+// caught the same way) now waits for ever instead of seeing the process abort. Neither CPython
+// nor Blender joins them. Without libstdc++ (__GLIBCXX__ undefined: no abi::__forced_unwind to
+// catch) the destructor only restores the GIL, as nb::gil_scoped_release's does, and the old
+// abort remains.
 #pragma once
 
 #include <Python.h>
