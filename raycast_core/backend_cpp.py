@@ -261,3 +261,21 @@ class CppTracer:
         return TileResult(rgba, hit, pos, nrm, obj, mat, depth, {k: int(v) for k, v in counts.items()},
                           dict(zip(("camera_rays", "trace_shade", "reconstruct"), sec)))
 
+    def render_tile_into(self, frame: dict, rect, plan, settings: RenderSettings, passes, pass_index,
+                         background_depth: float) -> tuple[dict, dict]:
+        """``render_tile`` written by the core straight into the frame's passes, as
+        ``renderer.render`` assigns a TileResult (cpp/frame_passes.h): ``passes`` = (combined
+        (H,W,4), depth (H,W), normal (H,W,3), object_index (H,W)) float32 and (object_id,
+        material_index) (H,W) int32, all C-contiguous and writable; ``pass_index`` (O,) int32 per
+        object, or None (the object-index pass stays 0); depth on a miss = ``background_depth``.
+        Returns (counts, seconds) as the TileResult's."""
+        x0, y0, x1, y1 = (int(v) for v in rect)
+        sl = _shadow_lights(plan, len(self.scene.lights))
+        pidx = np.zeros(0, np.int32) if pass_index is None else pass_index
+        counts, sec = self._core.render_tile_into(
+            frame, x0, y0, x1, y1, int(plan.samples), int(settings.seed),
+            _FILTER[settings.pixel_filter], float(settings.filter_width), bool(settings.transparent_film),
+            bool(plan.shadows), sl, bool(plan.reflection), bool(plan.refraction), _max_depth(plan),
+            *passes, pidx, float(background_depth))
+        return ({k: int(v) for k, v in counts.items()}, dict(zip(("camera_rays", "trace_shade", "reconstruct"), sec)))
+

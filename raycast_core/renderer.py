@@ -174,35 +174,44 @@ def render(scene: Scene, camera, settings: RenderSettings | None = None, on_tile
         frame = camera_frame(camera) if tile_path_filter(settings) else None
     # The object pass index per object, or None when every object's is 0 (the pass stays zero).
     pass_index = scene.object_pass_index if np.any(scene.object_pass_index) else None
+    passes = (combined, depth, normal, object_index, object_id, material_index)
     for k, (x0, y0, x1, y1) in enumerate(tiles):
         if should_cancel is not None and should_cancel():
             result.cancelled = True
             break
-        h, w = y1 - y0, x1 - x0
-        if frame is not None:                 # one C++ call: rays, shading, splat (cpp/tile.h)
-            tr = tracer.render_tile(frame, (x0, y0, x1, y1), plan, settings)
-            for stage, sec in tr.seconds.items():
+        if frame is not None:
+            # One C++ call: rays, shading, splat (cpp/tile.h), and the tile written into the
+            # passes as _write_tile writes the NumPy path's (cpp/frame_passes.h).
+            counts, seconds = tracer.render_tile_into(frame, (x0, y0, x1, y1), plan, settings, passes,
+                                                      pass_index, BACKGROUND_DEPTH)
+            for stage, sec in seconds.items():
                 stats.times[stage] += sec
-            _add_counts(stats, tr.counts)
-            hit, nrm, obj, mat = tr.hit, tr.normal, tr.object_id, tr.material
-            tile_depth = tr.depth             # camera.depth(tr.position), computed in C++
-            tile_rgba = tr.rgba
+            _add_counts(stats, counts)
         else:
             hit, pos, nrm, obj, mat, tile_rgba = _numpy_tile(scene, camera, tracer, plan, settings, stats,
                                                              (x0, y0, x1, y1), margin, W, H)
-            tile_depth = camera.depth(pos)
-        sl = (slice(y0, y1), slice(x0, x1))
-        depth[sl] = np.where(hit, tile_depth, BACKGROUND_DEPTH).reshape(h, w)
-        normal[sl] = np.asarray(nrm, np.float32).reshape(h, w, 3)
-        object_id[sl] = np.where(hit, obj, -1).reshape(h, w)
-        material_index[sl] = np.where(hit, mat, -1).reshape(h, w)
-        if pass_index is not None:
-            object_index[sl] = np.where(hit, pass_index[np.clip(obj, 0, None)], 0).reshape(h, w)
-        combined[sl] = tile_rgba
+            _write_tile(passes, pass_index, (x0, y0, x1, y1), hit, camera.depth(pos), nrm, obj, mat, tile_rgba)
         if on_tile is not None:
             on_tile((k + 1) / len(tiles), (x0, y0, x1, y1), result)
     stats.times["total"] = time.perf_counter() - t_start
     return result
+
+
+def _write_tile(passes, pass_index, rect, hit, tile_depth, nrm, obj, mat, tile_rgba):
+    """One tile's pixel-centre results (flat, h*w) and RGBA (h, w, 4) into the frame's passes
+    (combined, depth, normal, object_index, object_id, material_index): the background depth,
+    -1 ids and a 0 object index on a miss (cpp/frame_passes.h writes the same for the C++ path)."""
+    combined, depth, normal, object_index, object_id, material_index = passes
+    x0, y0, x1, y1 = rect
+    h, w = y1 - y0, x1 - x0
+    sl = (slice(y0, y1), slice(x0, x1))
+    depth[sl] = np.where(hit, tile_depth, BACKGROUND_DEPTH).reshape(h, w)
+    normal[sl] = np.asarray(nrm, np.float32).reshape(h, w, 3)
+    object_id[sl] = np.where(hit, obj, -1).reshape(h, w)
+    material_index[sl] = np.where(hit, mat, -1).reshape(h, w)
+    if pass_index is not None:
+        object_index[sl] = np.where(hit, pass_index[np.clip(obj, 0, None)], 0).reshape(h, w)
+    combined[sl] = tile_rgba
 
 
 def _numpy_tile(scene, camera, tracer, plan, settings, stats, rect, margin, W, H):

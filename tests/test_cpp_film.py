@@ -109,9 +109,75 @@ def test_splat_matches_numpy(kind, width, rect, n):
 @pytest.fixture
 def spy(monkeypatch):
     calls = []
-    orig = CppTracer.render_tile
-    monkeypatch.setattr(CppTracer, "render_tile", lambda self, *a: calls.append(a[1]) or orig(self, *a))
+    orig = CppTracer.render_tile_into
+    monkeypatch.setattr(CppTracer, "render_tile_into", lambda self, *a: calls.append(a[1]) or orig(self, *a))
     return calls
+
+
+def _passes(W, H, fill):
+    """Frame passes as render() allocates them, pre-filled with `fill`."""
+    return (np.full((H, W, 4), fill, np.float32), np.full((H, W), fill, np.float32),
+            np.full((H, W, 3), fill, np.float32), np.full((H, W), fill, np.float32),
+            np.full((H, W), int(fill), np.int32), np.full((H, W), int(fill), np.int32))
+
+
+@pytest.mark.parametrize("n,transparent", [(1, False), (4, True)])
+@pytest.mark.parametrize("rect", [(0, 0, 37, 23), (30, 16, 37, 23), (3, 5, 4, 6)])
+def test_render_tile_into_writes_what_render_writes(n, transparent, rect):
+    """render_tile_into (cpp/frame_passes.h) writes the tile's pixels of every pass exactly as
+    renderer._write_tile writes render_tile's TileResult (background depth, -1 ids and the
+    object's pass index), and no pixel outside the tile."""
+    scene, cams = cameras()
+    cam = cams["perspective_shifted"]
+    s = rc.RenderSettings(samples=n, transparent_film=transparent, seed=4)
+    tr = CppTracer(scene, s)
+    plan = rc.plan_effects(scene, s)
+    pidx = np.array([3, 0, 7], np.int32)[:len(scene.object_pass_index)]
+    got, want = _passes(37, 23, 9.0), _passes(37, 23, 9.0)
+    counts, seconds = tr.render_tile_into(camera_frame(cam), rect, plan, s, got, pidx, renderer.BACKGROUND_DEPTH)
+    t = tr.render_tile(camera_frame(cam), rect, plan, s)
+    renderer._write_tile(want, pidx, rect, t.hit, t.depth, t.normal, t.object_id, t.material, t.rgba)
+    if rect == (0, 0, 37, 23):                            # the whole frame: hits and misses,
+        assert 0 < t.hit.sum() < t.hit.size              # and objects of both non-zero indices
+        assert np.any(want[3] == 3) and np.any(want[3] == 7)
+    for g, w in zip(got, want):
+        assert np.array_equal(g, w)
+    assert counts == t.counts and set(seconds) == set(t.seconds)
+    got = _passes(37, 23, 9.0)
+    tr.render_tile_into(camera_frame(cam), rect, plan, s, got, None, renderer.BACKGROUND_DEPTH)
+    x0, y0, x1, y1 = rect
+    assert np.all(got[3][y0:y1, x0:x1] == 0) and np.all(got[3][:y0] == 9.0)   # no pass index: 0
+
+
+def test_render_tile_into_rejects_bad_passes():
+    scene, cams = cameras()
+    s = rc.RenderSettings(samples=1)
+    tr = CppTracer(scene, s)
+    plan, frame = rc.plan_effects(scene, s), camera_frame(cams["perspective"])
+
+    def call(passes, pidx=None):
+        return tr.render_tile_into(frame, (0, 0, 8, 8), plan, s, passes, pidx, 1e10)
+    good = _passes(37, 23, 0.0)
+    call(good)
+    cases = [
+        (0, np.zeros((23, 37, 3), np.float32), "combined: dimension 2 must be 4"),
+        (1, np.zeros((22, 37), np.float32), "depth: dimension 0 must be 23"),
+        (2, np.zeros((23, 37, 3), np.float64), "normal: expected dtype float32"),
+        (4, np.zeros((23, 37), np.int64), "object_id: expected dtype int32"),
+        (5, np.zeros((37, 23), np.int32).T, "material_index: array must be C-contiguous"),
+    ]
+    for k, bad, msg in cases:
+        p = list(good)
+        p[k] = bad
+        with pytest.raises(ValueError, match=msg):
+            call(tuple(p))
+    ro = list(good)
+    ro[1] = good[1].copy()
+    ro[1].flags.writeable = False
+    with pytest.raises(TypeError):           # nanobind refuses a read-only array for a writable one
+        call(tuple(ro))
+    with pytest.raises(ValueError, match="pass_index: expected dtype int32"):
+        call(good, np.zeros(3, np.float32))
 
 
 def _compare(a, b, bh):

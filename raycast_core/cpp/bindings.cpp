@@ -30,6 +30,9 @@
 //        -> (rgba (h,w,4) f32, hit (P,), position (P,3) f64, normal (P,3) f32, object_id (P,),
 //            material (P,), depth (P,) f64, counts dict, (seconds rays, trace, splat)); P = h*w
 //            pixels of the tile
+//   .render_tile_into(the same arguments, combined, depth, normal, object_index, object_id,
+//                     material_index, pass_index, background_depth) -> (counts dict, seconds):
+//            the same tile written into the frame's passes (frame_passes.h)
 // Ray arrays must be in the tracer precision (the Python wrapper converts).
 // thread_pool_helpers() -> int: helper threads started by the pool (threads.h).
 // Functions (bindings_film.h): pixel_samples(x0, y0, x1, y1, samples, seed) -> (px, py, rows, cols);
@@ -54,6 +57,7 @@ using namespace rc;
 #include "bindings_gil.h"
 #include "bindings_arrays.h"
 #include "bindings_film.h"
+#include "bindings_tile.h"
 
 namespace {
 
@@ -297,41 +301,41 @@ public:
                           uint64_t seed, int filter_kind, double filter_width, bool transparent, bool shadows,
                           const AnyArray &shadow_lights, bool reflection, bool refraction, int max_depth) {
         const CameraFrame cam = check_camera(camera);
-        TileJob job;
-        job.width = int64_t(cam.width);
-        job.height = int64_t(cam.height);
-        job.tile = check_tile(x0, y0, x1, y1, job.width, job.height);
-        job.n = check_samples(samples);
-        job.seed = seed;
-        job.filter = check_filter(filter_kind, filter_width);
-        job.transparent = transparent;
-        job.plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth);
+        const TileJob job = check_tile_job(cam, x0, y0, x1, y1, samples, seed, filter_kind, filter_width, transparent,
+                                           check_plan(shadows, shadow_lights, reflection, refraction, max_depth));
         const size_t P = job.tile.pixels();
-        TileOutput out;
-        auto rgba = alloc<float>(4 * P, 0.f);
-        auto normal = alloc<float>(3 * P, 0.f);
-        auto hit = alloc<bool>(P, false);
-        auto pos = alloc<double>(3 * P, 0.0);
-        auto object = alloc<int32_t>(P, -1);
-        auto material = alloc<int32_t>(P, -1);
-        auto depth = alloc<double>(P, 0.0);
-        out.rgba = rgba.get();
-        out.normal = normal.get();
-        out.hit = hit.get();
-        out.pos = pos.get();
-        out.object = object.get();
-        out.material = material.get();
-        out.depth = depth.get();
+        TileBuffers b(P);
         {
             ReleaseGil release;
-            rc::render_tile(*tracer_, *shader_, cam, job, threads_, packets_, out);
+            rc::render_tile(*tracer_, *shader_, cam, job, threads_, packets_, b.out);
         }
-        last_packet_rays_ = out.packet_rays;
+        last_packet_rays_ = b.out.packet_rays;
         const size_t h = size_t(job.tile.height()), w = size_t(job.tile.width());
-        return nb::make_tuple(to_numpy(rgba, {h, w, 4}), to_numpy(hit, {P}), to_numpy(pos, {P, 3}),
-                              to_numpy(normal, {P, 3}), to_numpy(object, {P}), to_numpy(material, {P}),
-                              to_numpy(depth, {P}), counts_dict(out.counts),
-                              nb::make_tuple(out.seconds[0], out.seconds[1], out.seconds[2]));
+        return nb::make_tuple(to_numpy(b.rgba, {h, w, 4}), to_numpy(b.hit, {P}), to_numpy(b.pos, {P, 3}),
+                              to_numpy(b.normal, {P, 3}), to_numpy(b.object, {P}), to_numpy(b.material, {P}),
+                              to_numpy(b.depth, {P}), counts_dict(b.out.counts), seconds_tuple(b.out));
+    }
+
+    // render_tile written straight into the frame's passes (frame_passes.h); -> (counts, seconds).
+    nb::tuple render_tile_into(const nb::dict &camera, int64_t x0, int64_t y0, int64_t x1, int64_t y1, int samples,
+                               uint64_t seed, int filter_kind, double filter_width, bool transparent, bool shadows,
+                               const AnyArray &shadow_lights, bool reflection, bool refraction, int max_depth,
+                               const OutArray &combined, const OutArray &depth, const OutArray &normal,
+                               const OutArray &object_index, const OutArray &object_id, const OutArray &material,
+                               const AnyArray &pass_index, double background_depth) {
+        const CameraFrame cam = check_camera(camera);
+        const TileJob job = check_tile_job(cam, x0, y0, x1, y1, samples, seed, filter_kind, filter_width, transparent,
+                                           check_plan(shadows, shadow_lights, reflection, refraction, max_depth));
+        const FramePasses f = check_frame_passes(job.width, job.height, combined, depth, normal, object_index,
+                                                 object_id, material, pass_index);
+        TileBuffers b(job.tile.pixels());
+        {
+            ReleaseGil release;
+            rc::render_tile(*tracer_, *shader_, cam, job, threads_, packets_, b.out);
+            write_tile_passes(job.tile, b.out, f, float(background_depth));
+        }
+        last_packet_rays_ = b.out.packet_rays;
+        return nb::make_tuple(counts_dict(b.out.counts), seconds_tuple(b.out));
     }
 
     // Single-level: the BVH's figures. Two-level: nodes, leaves, primitives summed over the
@@ -398,6 +402,7 @@ private:
         plan.packets = packets_;
         return plan;
     }
+    static nb::tuple seconds_tuple(const TileOutput &o) { return nb::make_tuple(o.seconds[0], o.seconds[1], o.seconds[2]); }
     static nb::dict counts_dict(const RayCounts &c) {
         nb::dict cd;
         cd["camera"] = c.camera;
@@ -455,6 +460,12 @@ void bind_tracer(nb::module_ &m, const char *name) {
              nb::arg("x1"), nb::arg("y1"), nb::arg("samples"), nb::arg("seed"), nb::arg("filter_kind"),
              nb::arg("filter_width"), nb::arg("transparent"), nb::arg("shadows"), nb::arg("shadow_lights"),
              nb::arg("reflection"), nb::arg("refraction"), nb::arg("max_depth"))
+        .def("render_tile_into", &PyTracer<Real>::render_tile_into, nb::arg("camera"), nb::arg("x0"), nb::arg("y0"),
+             nb::arg("x1"), nb::arg("y1"), nb::arg("samples"), nb::arg("seed"), nb::arg("filter_kind"),
+             nb::arg("filter_width"), nb::arg("transparent"), nb::arg("shadows"), nb::arg("shadow_lights"),
+             nb::arg("reflection"), nb::arg("refraction"), nb::arg("max_depth"), nb::arg("combined"),
+             nb::arg("depth"), nb::arg("normal"), nb::arg("object_index"), nb::arg("object_id"),
+             nb::arg("material_index"), nb::arg("pass_index"), nb::arg("background_depth"))
         .def("bvh_info", &PyTracer<Real>::bvh_info)
         .def_prop_rw("threads", &PyTracer<Real>::threads, &PyTracer<Real>::set_threads)
         .def_prop_rw("packets", &PyTracer<Real>::packets, &PyTracer<Real>::set_packets)

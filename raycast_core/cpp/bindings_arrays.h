@@ -27,15 +27,19 @@ const char *dtype_name() {
     else return "?";
 }
 
-std::string shape_str(const AnyArray &a) {
+// A writable CPU array (the frame passes render_tile_into writes; nanobind refuses read-only ones).
+using OutArray = nb::ndarray<nb::device::cpu>;
+
+template <typename A>
+std::string shape_str(const A &a) {
     std::string s = "(";
     for (size_t i = 0; i < a.ndim(); ++i) s += std::to_string(a.shape(i)) + (a.ndim() == 1 || i + 1 < a.ndim() ? "," : "");
     return s + ")";
 }
 
 // Checks dtype T, ndim == dims.size(), each dims[i] (-1 = any) and C-contiguity; returns the data.
-template <typename T>
-const T *check_array(const AnyArray &a, const std::string &name, std::initializer_list<int64_t> dims) {
+template <typename T, typename A = AnyArray>
+const T *check_array(const A &a, const std::string &name, std::initializer_list<int64_t> dims) {
     if (a.dtype() != nb::dtype<T>())
         fail(name + ": expected dtype " + dtype_name<T>() + ", got another dtype (shape " + shape_str(a) + ")");
     if (a.ndim() != dims.size())
