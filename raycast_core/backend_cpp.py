@@ -105,6 +105,21 @@ def camera_frame(camera) -> dict | None:
     return None
 
 
+# The frame passes of render_tile_into, in its order.
+_PASS_NAMES = ("combined", "depth", "normal", "object_index", "object_id", "material_index")
+
+
+def _int32(a, name: str) -> np.ndarray:
+    """An integer array as C-contiguous int32, its values checked to fit (a Scene built by hand
+    may carry int64)."""
+    a = np.asarray(a)
+    if a.dtype.kind not in "iu":
+        raise ValueError(f"{name}: expected integers, got dtype {a.dtype}")
+    if a.size and (a.min() < np.iinfo(np.int32).min or a.max() > np.iinfo(np.int32).max):
+        raise ValueError(f"{name}: values outside the int32 range")
+    return np.ascontiguousarray(a, np.int32)
+
+
 class TileResult(NamedTuple):
     """``CppTracer.render_tile``: the tile's filtered RGBA and the pixel-centre data passes."""
     rgba: np.ndarray        # (h, w, 4) float32
@@ -271,7 +286,10 @@ class CppTracer:
         Returns (counts, seconds) as the TileResult's."""
         x0, y0, x1, y1 = (int(v) for v in rect)
         sl = _shadow_lights(plan, len(self.scene.lights))
-        pidx = np.zeros(0, np.int32) if pass_index is None else pass_index
+        for name, a in zip(_PASS_NAMES, passes):
+            if isinstance(a, np.ndarray) and not a.flags.writeable:
+                raise ValueError(f"{name}: the pass array is read-only")
+        pidx = np.zeros(0, np.int32) if pass_index is None else _int32(pass_index, "pass_index")
         counts, sec = self._core.render_tile_into(
             frame, x0, y0, x1, y1, int(plan.samples), int(settings.seed),
             _FILTER[settings.pixel_filter], float(settings.filter_width), bool(settings.transparent_film),

@@ -140,8 +140,8 @@ def test_render_tile_into_writes_what_render_writes(n, transparent, rect):
     if rect == (0, 0, 37, 23):                            # the whole frame: hits and misses,
         assert 0 < t.hit.sum() < t.hit.size              # and objects of both non-zero indices
         assert np.any(want[3] == 3) and np.any(want[3] == 7)
-    for g, w in zip(got, want):
-        assert np.array_equal(g, w)
+    for g, w in zip(got, want):                            # bit for bit (-0.0 is not 0.0 here)
+        assert np.array_equal(g.view(np.uint32), w.view(np.uint32))
     assert counts == t.counts and set(seconds) == set(t.seconds)
     got = _passes(37, 23, 9.0)
     tr.render_tile_into(camera_frame(cam), rect, plan, s, got, None, renderer.BACKGROUND_DEPTH)
@@ -162,7 +162,12 @@ def test_render_tile_into_rejects_bad_passes():
     cases = [
         (0, np.zeros((23, 37, 3), np.float32), "combined: dimension 2 must be 4"),
         (1, np.zeros((22, 37), np.float32), "depth: dimension 0 must be 23"),
+        (1, np.zeros((23, 36), np.float32), "depth: dimension 1 must be 37"),
         (2, np.zeros((23, 37, 3), np.float64), "normal: expected dtype float32"),
+        (3, np.zeros((1, 1), np.float32), "object_index: dimension 0 must be 23"),
+        (3, np.zeros((23, 37), np.int32), "object_index: expected dtype float32"),
+        (3, np.zeros((23 * 37,), np.float32), "object_index: expected 2 dimensions"),
+        (3, np.zeros((37, 23), np.float32).T, "object_index: array must be C-contiguous"),
         (4, np.zeros((23, 37), np.int64), "object_id: expected dtype int32"),
         (5, np.zeros((37, 23), np.int32).T, "material_index: array must be C-contiguous"),
     ]
@@ -171,13 +176,20 @@ def test_render_tile_into_rejects_bad_passes():
         p[k] = bad
         with pytest.raises(ValueError, match=msg):
             call(tuple(p))
-    ro = list(good)
-    ro[1] = good[1].copy()
-    ro[1].flags.writeable = False
-    with pytest.raises(TypeError):           # nanobind refuses a read-only array for a writable one
-        call(tuple(ro))
-    with pytest.raises(ValueError, match="pass_index: expected dtype int32"):
-        call(good, np.zeros(3, np.float32))
+    for k, name in enumerate(["combined", "depth", "normal", "object_index", "object_id", "material_index"]):
+        ro = list(good)
+        ro[k] = good[k].copy()
+        ro[k].flags.writeable = False
+        with pytest.raises(ValueError, match=f"{name}: the pass array is read-only"):
+            call(tuple(ro))
+    O = len(scene.object_pass_index)
+    with pytest.raises(ValueError, match=f"pass_index: dimension 0 must be {O}"):
+        call(good, np.zeros(O - 1, np.int32))           # one per object, or a write past it
+    with pytest.raises(ValueError, match="pass_index: expected integers"):
+        call(good, np.zeros(O, np.float32))
+    with pytest.raises(ValueError, match="pass_index: values outside the int32 range"):
+        call(good, np.full(O, 2**40, np.int64))
+    call(good, np.arange(O, dtype=np.int64))              # a hand-built scene's int64 indices work
 
 
 def _compare(a, b, bh):

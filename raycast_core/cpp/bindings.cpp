@@ -130,6 +130,7 @@ public:
             if (!(std::isfinite(v.mat_ior[i]) && v.mat_ior[i] > 0)) fail("scene array 'mat_ior': ior must be finite and > 0");
 
         const int64_t M = int64_t(v.M), O = int64_t(s.O);
+        objects_ = s.O;
         auto ids = [&](const char *mk, const char *ok, size_t count, const int32_t *&mat, const int32_t *&obj) {
             size_t m;
             mat = scene_array<int32_t>(a, mk, {-1}, m);
@@ -301,8 +302,8 @@ public:
                           uint64_t seed, int filter_kind, double filter_width, bool transparent, bool shadows,
                           const AnyArray &shadow_lights, bool reflection, bool refraction, int max_depth) {
         const CameraFrame cam = check_camera(camera);
-        const TileJob job = check_tile_job(cam, x0, y0, x1, y1, samples, seed, filter_kind, filter_width, transparent,
-                                           check_plan(shadows, shadow_lights, reflection, refraction, max_depth));
+        TileJob job = check_tile_job(cam, x0, y0, x1, y1, samples, seed, filter_kind, filter_width, transparent);
+        job.plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth);
         const size_t P = job.tile.pixels();
         TileBuffers b(P);
         {
@@ -324,10 +325,10 @@ public:
                                const OutArray &object_index, const OutArray &object_id, const OutArray &material,
                                const AnyArray &pass_index, double background_depth) {
         const CameraFrame cam = check_camera(camera);
-        const TileJob job = check_tile_job(cam, x0, y0, x1, y1, samples, seed, filter_kind, filter_width, transparent,
-                                           check_plan(shadows, shadow_lights, reflection, refraction, max_depth));
+        TileJob job = check_tile_job(cam, x0, y0, x1, y1, samples, seed, filter_kind, filter_width, transparent);
+        job.plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth);
         const FramePasses f = check_frame_passes(job.width, job.height, combined, depth, normal, object_index,
-                                                 object_id, material, pass_index);
+                                                 object_id, material, pass_index, objects_);
         TileBuffers b(job.tile.pixels());
         {
             ReleaseGil release;
@@ -419,6 +420,7 @@ private:
     std::unique_ptr<Tracer<Real>> tracer_;
     std::unique_ptr<Shader<Real>> shader_;
     int threads_ = 0;
+    size_t objects_ = 0;           // objects of the scene (render_tile_into's pass_index has one each)
     bool packets_ = true;          // coherent packets in intersect / intersect_ids / occluded / shade
     size_t last_packet_rays_ = 0;  // rays the last of those calls traced in packets
 };

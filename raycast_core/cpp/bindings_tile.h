@@ -9,8 +9,9 @@
 
 namespace {
 
+// Everything but the effect plan (PyTracer::check_plan, checked after these, as before).
 TileJob check_tile_job(const CameraFrame &cam, int64_t x0, int64_t y0, int64_t x1, int64_t y1, int samples,
-                       uint64_t seed, int filter_kind, double filter_width, bool transparent, const EffectPlanC &plan) {
+                       uint64_t seed, int filter_kind, double filter_width, bool transparent) {
     TileJob job;
     job.width = int64_t(cam.width);
     job.height = int64_t(cam.height);
@@ -19,7 +20,6 @@ TileJob check_tile_job(const CameraFrame &cam, int64_t x0, int64_t y0, int64_t x
     job.seed = seed;
     job.filter = check_filter(filter_kind, filter_width);
     job.transparent = transparent;
-    job.plan = plan;
     return job;
 }
 
@@ -44,10 +44,10 @@ struct TileBuffers {
     TileOutput out;
 };
 
-// pass_index: (objects,) int32, or empty for a pass that stays 0.
+// pass_index: (objects,) int32, one per object of the scene, or empty for a pass that stays 0.
 FramePasses check_frame_passes(int64_t width, int64_t height, const OutArray &combined, const OutArray &depth,
                                const OutArray &normal, const OutArray &object_index, const OutArray &object_id,
-                               const OutArray &material, const AnyArray &pass_index) {
+                               const OutArray &material, const AnyArray &pass_index, size_t objects) {
     FramePasses f;
     f.width = width;
     f.height = height;
@@ -58,8 +58,8 @@ FramePasses check_frame_passes(int64_t width, int64_t height, const OutArray &co
     f.object_id = const_cast<int32_t *>(check_array<int32_t>(object_id, "object_id", {height, width}));
     f.material = const_cast<int32_t *>(check_array<int32_t>(material, "material_index", {height, width}));
     if (pass_index.size()) {
-        f.pass_index = check_array<int32_t>(pass_index, "pass_index", {-1});
-        f.objects = pass_index.shape(0);
+        f.pass_index = check_array<int32_t>(pass_index, "pass_index", {int64_t(objects)});
+        f.objects = objects;
     }
     return f;
 }
