@@ -120,6 +120,16 @@ def _int32(a, name: str) -> np.ndarray:
     return np.ascontiguousarray(a, np.int32)
 
 
+def _int_counts(counts) -> dict:
+    """The core's ray counts dict as plain ints."""
+    return {k: int(v) for k, v in counts.items()}
+
+
+def _tile_stats(counts, seconds) -> tuple[dict, dict]:
+    """(counts, seconds by stage) of a tile call, as TileResult holds them."""
+    return _int_counts(counts), dict(zip(("camera_rays", "trace_shade", "reconstruct"), seconds))
+
+
 class TileResult(NamedTuple):
     """``CppTracer.render_tile``: the tile's filtered RGBA and the pixel-centre data passes."""
     rgba: np.ndarray        # (h, w, 4) float32
@@ -260,21 +270,16 @@ class CppTracer:
         rad, hit, t, pos, nrm, obj, mat, counts = self._core.shade(
             o, d, t0, t1, bool(plan.shadows), sl, bool(plan.reflection), bool(plan.refraction), _max_depth(plan))
         return ShadeResult(radiance=rad, hit=hit, t=t, position=pos, normal=nrm, object_id=obj, material=mat,
-                           counts={k: int(v) for k, v in counts.items()})
+                           counts=_int_counts(counts))
 
     def render_tile(self, frame: dict, rect, plan, settings: RenderSettings) -> TileResult:
         """One tile of ``render()`` in C++ (cpp/tile.h): pixel-centre rays (the data passes, and
         the radiance at 1 spp), the stratified samples of the tile and of its filter margin, their
         shading and the filter splat; the same values as renderer._supersample_tile (docs/core-api.md).
         ``frame``: ``camera_frame(camera)``; ``rect``: (x0, y0, x1, y1)."""
-        x0, y0, x1, y1 = (int(v) for v in rect)
-        sl = _shadow_lights(plan, len(self.scene.lights))
         rgba, hit, pos, nrm, obj, mat, depth, counts, sec = self._core.render_tile(
-            frame, x0, y0, x1, y1, int(plan.samples), int(settings.seed),
-            _FILTER[settings.pixel_filter], float(settings.filter_width), bool(settings.transparent_film),
-            bool(plan.shadows), sl, bool(plan.reflection), bool(plan.refraction), _max_depth(plan))
-        return TileResult(rgba, hit, pos, nrm, obj, mat, depth, {k: int(v) for k, v in counts.items()},
-                          dict(zip(("camera_rays", "trace_shade", "reconstruct"), sec)))
+            frame, *self._tile_args(rect, plan, settings))
+        return TileResult(rgba, hit, pos, nrm, obj, mat, depth, *_tile_stats(counts, sec))
 
     def render_tile_into(self, frame: dict, rect, plan, settings: RenderSettings, passes, pass_index,
                          background_depth: float) -> tuple[dict, dict]:
@@ -284,16 +289,19 @@ class CppTracer:
         material_index) (H,W) int32, all C-contiguous and writable; ``pass_index`` (O,) int32 per
         object, or None (the object-index pass stays 0); depth on a miss = ``background_depth``.
         Returns (counts, seconds) as the TileResult's."""
-        x0, y0, x1, y1 = (int(v) for v in rect)
-        sl = _shadow_lights(plan, len(self.scene.lights))
         for name, a in zip(_PASS_NAMES, passes):
             if isinstance(a, np.ndarray) and not a.flags.writeable:
                 raise ValueError(f"{name}: the pass array is read-only")
         pidx = np.zeros(0, np.int32) if pass_index is None else _int32(pass_index, "pass_index")
         counts, sec = self._core.render_tile_into(
-            frame, x0, y0, x1, y1, int(plan.samples), int(settings.seed),
-            _FILTER[settings.pixel_filter], float(settings.filter_width), bool(settings.transparent_film),
-            bool(plan.shadows), sl, bool(plan.reflection), bool(plan.refraction), _max_depth(plan),
-            *passes, pidx, float(background_depth))
-        return ({k: int(v) for k, v in counts.items()}, dict(zip(("camera_rays", "trace_shade", "reconstruct"), sec)))
+            frame, *self._tile_args(rect, plan, settings), *passes, pidx, float(background_depth))
+        return _tile_stats(counts, sec)
+
+    def _tile_args(self, rect, plan, settings: RenderSettings) -> tuple:
+        """The arguments after ``camera`` that _core.render_tile and render_tile_into share."""
+        x0, y0, x1, y1 = (int(v) for v in rect)
+        return (x0, y0, x1, y1, int(plan.samples), int(settings.seed), _FILTER[settings.pixel_filter],
+                float(settings.filter_width), bool(settings.transparent_film), bool(plan.shadows),
+                _shadow_lights(plan, len(self.scene.lights)), bool(plan.reflection), bool(plan.refraction),
+                _max_depth(plan))
 

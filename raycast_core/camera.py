@@ -151,8 +151,7 @@ class _CameraBase:
     def depth(self, points: np.ndarray) -> np.ndarray:
         """Blender's Z pass: distance along the viewing axis (perspective, orthographic).
         ``rows_dot``, not ``rel @ forward``: no OpenBLAS call per tile (matrix3.py)."""
-        r, c = self._frame
-        return rows_dot(np.asarray(points, float) - c, -r[:, 2])
+        return rows_dot(np.asarray(points, float) - self.position, self.forward)
 
     @staticmethod
     def _xy(px, py, width, height):
