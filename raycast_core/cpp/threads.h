@@ -51,8 +51,8 @@ inline int resolve_threads(int threads) {
 }
 
 // The number of workers parallel_for(n, threads, ...) will use (to size per-worker accumulators).
-inline int parallel_workers(size_t n, int threads) {
-    const size_t chunks = (n + kChunk - 1) / kChunk;
+inline int parallel_workers(size_t n, int threads, size_t chunk = kChunk) {
+    const size_t chunks = (n + chunk - 1) / chunk;
     return int(std::min<size_t>(size_t(resolve_threads(threads)), std::max<size_t>(chunks, 1)));
 }
 
@@ -211,12 +211,13 @@ class ThreadPool {
     int sleeping_ = 0;  // helpers waiting on wake_
 };
 
-// fn(begin, end, worker) processes items [begin, end) on worker `worker` (0-based).
-// Returns the number of workers used (the size callers give their per-worker accumulators).
+// fn(begin, end, worker) processes items [begin, end) on worker `worker` (0-based), in chunks of
+// `chunk` items (the last one shorter). Returns the number of workers used (the size callers give
+// their per-worker accumulators: parallel_workers(n, threads, chunk)).
 template <typename Fn>
-inline int parallel_for(size_t n, int threads, Fn &&fn) {
-    const size_t chunks = (n + kChunk - 1) / kChunk;
-    const int workers = parallel_workers(n, threads);
+inline int parallel_for(size_t n, int threads, Fn &&fn, size_t chunk = kChunk) {
+    const size_t chunks = (n + chunk - 1) / chunk;
+    const int workers = parallel_workers(n, threads, chunk);
     // One part of the chunks per worker, in order: worker w starts on part w, then takes the next
     // chunks of parts w + 1, w + 2, ... (cyclically) when its own is done. A counter may run past
     // its part's end (every worker that finds it used up adds one); each part has its own cache
@@ -227,7 +228,7 @@ inline int parallel_for(size_t n, int threads, Fn &&fn) {
     };
     struct Ctx {
         Fn &fn;
-        size_t n;
+        size_t n, chunk;
         int parts;
         Part *part;
         std::exception_ptr error;
@@ -245,14 +246,14 @@ inline int parallel_for(size_t n, int threads, Fn &&fn) {
         part[p].next.store(chunks * size_t(p) / size_t(workers), std::memory_order_relaxed);
         part[p].end = chunks * size_t(p + 1) / size_t(workers);
     }
-    Ctx ctx{fn, n, workers, part, {}, {}};
+    Ctx ctx{fn, n, chunk, workers, part, {}, {}};
     auto run = [](void *p, int w) {
         Ctx &c = *static_cast<Ctx *>(p);
         try {
             for (int i = 0; i < c.parts; ++i) {
                 Part &q = c.part[(w + i) % c.parts];
                 for (size_t k; (k = q.next.fetch_add(1, std::memory_order_relaxed)) < q.end;)
-                    c.fn(k * kChunk, std::min(c.n, (k + 1) * kChunk), w);
+                    c.fn(k * c.chunk, std::min(c.n, (k + 1) * c.chunk), w);
             }
         } catch (...) {
             // Stop the others at their next chunk; the first error is rethrown on the caller.
