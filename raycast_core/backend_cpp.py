@@ -195,6 +195,25 @@ class CppTracer:
         self._core.packets = bool(on)
 
     @property
+    def reorder(self) -> bool:
+        """With ``packets``: ``intersect``, ``intersect_ids`` and ``occluded`` trace rays given in
+        image rows (scanline order, or the rows of an object's pixels) 4 rows at a time, so that a
+        packet covers 4 x 4 pixels instead of 16 x 1 (cpp/ray_order.h; default on). Batches in
+        another order (4 x 4 blocks already, random rays) keep it. Results are bit-identical
+        either way; ``last_reordered_rays`` says how many rays the last query reordered."""
+        return bool(self._core.reorder)
+
+    @reorder.setter
+    def reorder(self, on: bool) -> None:
+        self._core.reorder = bool(on)
+
+    @property
+    def last_reordered_rays(self) -> int:
+        """Rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` call traced in an order
+        of its own (``reorder``; 0 where nothing was reordered)."""
+        return int(self._core.last_reordered_rays)
+
+    @property
     def last_packet_rays(self) -> int:
         """How many rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` / ``shade`` /
         ``render_tile`` call traced in packets (0 where the packet path does not apply: float64,

@@ -2,8 +2,10 @@
 //
 // Every array the module receives is checked (dtype, shape, C-contiguity, finite values where the
 // geometry needs them, index ranges: bindings_arrays.h, the scene dict bindings_scene.h); a
-// failure raises ValueError naming the array and the problem. No math lives here: tracing is tracer.h, shading shade.h, threading threads.h, samples
-// sampler.h, camera rays camera_rays.h, reconstruction film.h, one render tile tile.h.
+// failure raises ValueError naming the array and the problem. No math lives here: tracing is
+// tracer.h, shading shade.h, threading threads.h (the ray queries' loop bindings_batch.h, their
+// order ray_order.h), samples sampler.h, camera rays camera_rays.h, reconstruction film.h, one
+// render tile tile.h.
 //
 // Classes Tracer32 / Tracer64 (precision float32 / float64):
 //   TracerXX(arrays: dict[str, ndarray], triangle_test: int, sphere_test: int, offset: int,
@@ -23,6 +25,10 @@
 //                                          results identical either way);
 //   .last_packet_rays (int): rays the last of those calls traced in packets (camera + shadow +
 //                                          the camera hits' reflection / refraction rays)
+//   .reorder (bool, read/write, default True): with packets, the three queries trace windows of
+//                                          rays given in image rows 4 rows at a time
+//                                          (ray_order.h; results identical either way);
+//                                          .last_reordered_rays (int): rays the last one reordered
 //   .shade(o, d, tmin, tmax, shadows, shadow_lights, reflection, refraction, max_depth)
 //        -> (radiance, hit, t, position, normal, object_id, material, counts dict)
 //   .render_tile(camera, x0, y0, x1, y1, samples, seed, filter_kind, filter_width, transparent,
@@ -47,6 +53,7 @@
 #include <string>
 
 #include "camera_shading.h"
+#include "ray_order.h"
 #include "shade.h"
 #include "threads.h"
 #include "tile.h"
@@ -56,6 +63,7 @@ using namespace rc;
 
 #include "bindings_gil.h"
 #include "bindings_arrays.h"
+#include "bindings_batch.h"
 #include "bindings_scene.h"
 #include "bindings_film.h"
 #include "bindings_tile.h"
@@ -106,13 +114,11 @@ public:
         auto prim = alloc<int32_t>(n, -1);
         auto obj = alloc<int32_t>(n, -1);
         auto mat = alloc<int32_t>(n, -1);
-        std::vector<size_t> np(size_t(parallel_workers(n, threads_)), 0);
-        {
-            ReleaseGil release;
-            parallel_for(n, threads_, [&](size_t b, size_t e, int w) {
-                np[size_t(w)] += intersect_batch(*tracer_, b, e, m, packets_, [&](size_t i) { return ray_at(r, i); },
-                                [&](size_t i, const Ray<Real> &ray, const HitRecord<Real> &rec) {
+        run_windows(r, [&](size_t count, auto idx, auto at) {
+            return intersect_batch(*tracer_, 0, count, m, packets_, at,
+                                   [&](size_t j, const Ray<Real> &ray, const HitRecord<Real> &rec) {
                     if (rec.prim < 0) return;
+                    const size_t i = idx(j);
                     const SurfaceHit<Real> h = tracer_->surface(ray, rec);
                     if (!h.finite()) return;                // overflowed record: a miss
                     t[i] = rec.t;
@@ -128,9 +134,7 @@ public:
                         ns[3 * i + k] = h.ns[k];
                     }
                 });
-            });
-        }
-        last_packet_rays_ = sum(np);  // with the GIL held again
+        });
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}), to_numpy(obj, {n}), to_numpy(mat, {n}),
                               to_numpy(bary, {n, 2}), to_numpy(pos, {n, 3}), to_numpy(perr, {n, 3}),
                               to_numpy(ng, {n, 3}), to_numpy(ns, {n, 3}));
@@ -142,18 +146,13 @@ public:
         const size_t n = r.n;
         auto t = alloc<Real>(n, std::numeric_limits<Real>::infinity());
         auto prim = alloc<int32_t>(n, -1);
-        std::vector<size_t> np(size_t(parallel_workers(n, threads_)), 0);
-        {
-            ReleaseGil release;
-            parallel_for(n, threads_, [&](size_t b, size_t e, int w) {
-                np[size_t(w)] += intersect_batch(*tracer_, b, e, m, packets_, [&](size_t i) { return ray_at(r, i); },
-                                [&](size_t i, const Ray<Real> &, const HitRecord<Real> &rec) {
-                    t[i] = rec.t;  // +inf on a miss
-                    prim[i] = rec.prim;
-                });
+        run_windows(r, [&](size_t count, auto idx, auto at) {
+            return intersect_batch(*tracer_, 0, count, m, packets_, at,
+                                   [&](size_t j, const Ray<Real> &, const HitRecord<Real> &rec) {
+                t[idx(j)] = rec.t;  // +inf on a miss
+                prim[idx(j)] = rec.prim;
             });
-        }
-        last_packet_rays_ = sum(np);  // with the GIL held again
+        });
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}));
     }
 
@@ -162,14 +161,12 @@ public:
         const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
         const unsigned m = check_mask(mask);
         auto out = alloc<bool>(r.n, false);
-        std::vector<size_t> np(size_t(parallel_workers(r.n, threads_)), 0);
-        {
-            ReleaseGil release;
-            parallel_for(r.n, threads_, [&](size_t b, size_t e, int w) {
-                np[size_t(w)] += occluded_batch(*tracer_, b, e, m, packets_, [&](size_t i) { return ray_at(r, i); }, out.get());
-            });
-        }
-        last_packet_rays_ = sum(np);  // with the GIL held again
+        run_windows(r, [&](size_t count, auto idx, auto at) {
+            bool hit[kOrderWindow];  // count <= kOrderWindow (order_chunk)
+            const size_t np = occluded_batch(*tracer_, 0, count, m, packets_, at, hit);
+            for (size_t j = 0; j < count; ++j) out[idx(j)] = hit[j];
+            return np;
+        });
         return to_numpy(out, {r.n});
     }
 
@@ -303,9 +300,19 @@ public:
 
     bool packets() const { return packets_; }
     void set_packets(bool p) { packets_ = p; }
+    bool reorder() const { return reorder_; }
+    void set_reorder(bool p) { reorder_ = p; }
     size_t last_packet_rays() const { return last_packet_rays_; }
+    size_t last_reordered_rays() const { return last_reordered_rays_; }
 
 private:
+    template <typename Batch>
+    void run_windows(const RayArrays<Real> &r, Batch &&batch) {
+        size_t stats[2];
+        ::run_windows(*tracer_, r, threads_, packets_, reorder_, batch, stats);
+        last_packet_rays_ = stats[0];
+        last_reordered_rays_ = stats[1];
+    }
     EffectPlanC check_plan(bool shadows, const AnyArray &shadow_lights, bool reflection, bool refraction,
                            int max_depth) const {
         const size_t L = shader_->num_lights();
@@ -339,7 +346,9 @@ private:
     int threads_ = 0;
     size_t objects_ = 0;           // objects of the scene (render_tile_into's pass_index has one each)
     bool packets_ = true;          // coherent packets in intersect / intersect_ids / occluded / shade
+    bool reorder_ = true;          // windows of those three queries in coherent order (ray_order.h)
     size_t last_packet_rays_ = 0;  // rays the last of those calls traced in packets
+    size_t last_reordered_rays_ = 0;  // rays the last of those three queries traced reordered
 };
 
 template <typename Real>
@@ -388,7 +397,9 @@ void bind_tracer(nb::module_ &m, const char *name) {
         .def("bvh_info", &PyTracer<Real>::bvh_info)
         .def_prop_rw("threads", &PyTracer<Real>::threads, &PyTracer<Real>::set_threads)
         .def_prop_rw("packets", &PyTracer<Real>::packets, &PyTracer<Real>::set_packets)
-        .def_prop_ro("last_packet_rays", &PyTracer<Real>::last_packet_rays);
+        .def_prop_rw("reorder", &PyTracer<Real>::reorder, &PyTracer<Real>::set_reorder)
+        .def_prop_ro("last_packet_rays", &PyTracer<Real>::last_packet_rays)
+        .def_prop_ro("last_reordered_rays", &PyTracer<Real>::last_reordered_rays);
 }
 
 }  // namespace

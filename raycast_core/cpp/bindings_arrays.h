@@ -159,7 +159,7 @@ RayArrays<Real> check_rays(const AnyArray &o, const AnyArray &d, const AnyArray 
 }
 
 template <typename Real>
-Ray<Real> ray_at(const RayArrays<Real> &r, size_t i) {
+RC_ALWAYS_INLINE Ray<Real> ray_at(const RayArrays<Real> &r, size_t i) {
     Ray<Real> ray;
     ray.o = load3<Real>(r.o + 3 * i);
     ray.d = load3<Real>(r.d + 3 * i);

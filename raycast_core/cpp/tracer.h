@@ -113,7 +113,6 @@ class Tracer {
         uint64_t hash = 0;
     };
 
-
 public:
     // two_level: one bottom-level BVH (BLAS) per run of primitives of one object (triangles and
     // spheres apart) plus a top-level BVH over their bounds; reuse (two-level tracers of the same
@@ -193,12 +192,13 @@ public:
     }
 
     // Coherent packets of kPacket rays (frustum.h, tracer_packet.h): when the packet path applies
-    // to this tracer, this mask and these rays, writes out[k] = intersect(rays[k], mask) (or
-    // occluded) for every k, bit for bit, and returns true; otherwise returns false and writes
-    // nothing. intersect_batch / occluded_batch (tracer_packet.h) pick the path per packet.
+    // to this tracer, mask and rays, writes out[k] = intersect(rays[k], mask) (or occluded) for
+    // every k, bit for bit, and returns true; otherwise false, nothing written (per packet:
+    // intersect_batch / occluded_batch, tracer_packet.h).
     bool intersect_packet(const Ray<Real> *rays, unsigned mask, HitRecord<Real> *out) const;
-    // Whether the packet path can apply at all: float32, the watertight test, 8-wide BVHs (AVX2).
+    // Whether the packet path can apply at all (float32, watertight test, 8-wide BVHs: AVX2), and
     bool packets_apply() const;
+    float packet_extent() const;  // the root box's largest side (make_packet's extent), else 0
     bool occluded_packet(const Ray<Real> *rays, unsigned mask, bool *out) const;
 
     // Whether a hit (rec.prim >= 0) is on a triangle (not an analytic sphere or plane).

@@ -114,6 +114,13 @@ bool Tracer<Real>::packets_apply() const {
     return false;
 }
 
+template <typename Real>
+float Tracer<Real>::packet_extent() const {
+    if (!packets_apply()) return 0.0f;
+    const BBoxF &root = (two_level_ ? tlas_ : blases_[0]->bvh).nodes[0].box;
+    return std::max({root.hi[0] - root.lo[0], root.hi[1] - root.lo[1], root.hi[2] - root.lo[2]});
+}
+
 // Common to both packet queries: the tracer qualifies (packets_apply) and make_packet accepts the
 // rays (the origin spread is judged against the scene's root box).
 template <typename Real>

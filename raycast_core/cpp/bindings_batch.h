@@ -1,0 +1,35 @@
+// bindings_batch.h - the parallel loop of the ray queries (intersect, intersect_ids, occluded):
+// included by bindings.cpp after bindings_gil.h and bindings_arrays.h.
+//
+// run_windows(tracer, r, threads, packets, reorder, batch, stats): parallel_for over r's rays in
+// windows (ray_order.h: order_chunk rays where the windows may be reordered, else kChunk), with
+// the GIL released; batch(count, idx, at) traces one window (position j < count: ray at(j) of
+// index idx(j), in coherent order where ray_order.h applies) and returns the rays it traced in
+// packets. stats: {rays in packets, rays reordered}, summed over the windows.
+#pragma once
+
+namespace {
+
+template <typename Real, typename Batch>
+void run_windows(const Tracer<Real> &tracer, const RayArrays<Real> &r, int threads, bool packets, bool reorder,
+                 Batch &&batch, size_t (&stats)[2]) {
+    const size_t order = reorder && packets && tracer.packets_apply() ? order_chunk(r.n, threads) : 0;
+    reorder = order > 0;
+    const size_t chunk = reorder ? order : kChunk;
+    const size_t W = size_t(parallel_workers(r.n, threads, chunk));
+    std::vector<size_t> in_packets(W, 0), reordered(W, 0);
+    {
+        ReleaseGil release;
+        parallel_for(r.n, threads, [&](size_t b, size_t e, int w) {
+            in_packets[size_t(w)] += in_coherent_order(tracer, b, e, r.n, reorder, [&](size_t i) { return ray_at(r, i); },
+                                                       reordered[size_t(w)], batch);
+        }, chunk);
+    }
+    stats[0] = stats[1] = 0;
+    for (size_t w = 0; w < W; ++w) {
+        stats[0] += in_packets[w];
+        stats[1] += reordered[w];
+    }
+}
+
+}  // namespace
