@@ -6,8 +6,10 @@ primary, shadow to a point light, reflection, incoherent; and "primary 4x4", "sh
 issues a tile's camera rays and their hits' shadow and mirror rays), 1 and 2 threads, best of N. Closest-hit
 batches are timed twice on each side: ids (ours `intersect_ids`: t and prim_id; Embree `run()`:
 primID) and full record (ours `intersect`; Embree `run(output=1)`: tfar, u, v, Ng, ids). Ours is
-timed with coherent packets (the default; the share of rays traced in packets is printed) and
-ray by ray (`tracer.packets = False`); both give the same results bit for bit. Hit counts
+timed with coherent packets (the default; the share of rays traced in packets is printed), with
+packets but in the caller's order (`tracer.reorder = False`: by default a batch given in image
+rows is traced 4 rows at a time, cpp/ray_order.h; the share reordered is printed) and ray by ray
+(`tracer.packets = False`); all give the same results bit for bit. Hit counts
 are checked to agree (a few grazing rays may differ between two watertight-ish tests; the count of
 differing rays is printed). Embree is driven through embreex's single-ray API (rtcIntersect1 /
 rtcOccluded1 in a Cython loop); embreex holds the GIL in run() (measured: two Python
@@ -166,33 +168,43 @@ def main(argv=None) -> int:
                 if occl:
                     ours_hit = tracer.occluded(o, d, t0, t1)
                     share = tracer.last_packet_rays / n
+                    reordered = tracer.last_reordered_rays / n
                     tracer.packets = False
                     assert np.array_equal(tracer.occluded(o, d, t0, t1), ours_hit)
                     tracer.packets = True
+                    tracer.reorder = False
+                    assert np.array_equal(tracer.occluded(o, d, t0, t1), ours_hit)
+                    tracer.reorder = True
                 else:
                     full = tracer.intersect(o, d, t0, t1)
                     share = tracer.last_packet_rays / n
+                    reordered = tracer.last_reordered_rays / n
                     ours_hit = full.prim_id >= 0
                     t_ids, p_ids = tracer.intersect_ids(o, d, t0, t1)
                     assert np.array_equal(p_ids, full.prim_id) and np.array_equal(t_ids, full.t)
                     tracer.packets = False
                     assert np.array_equal(tracer.intersect_ids(o, d, t0, t1)[1], p_ids)
                     tracer.packets = True
+                    tracer.reorder = False
+                    assert np.array_equal(tracer.intersect_ids(o, d, t0, t1)[1], p_ids)
+                    tracer.reorder = True
 
-                def ours(kind, packets):
+                def ours(kind, packets, reorder=True):
                     def fn():
                         tracer.packets = packets
+                        tracer.reorder = reorder
                         if occl:
                             tracer.occluded(o, d, t0, t1)
                         elif kind == "ids":
                             tracer.intersect_ids(o, d, t0, t1)
                         else:
                             tracer.intersect(o, d, t0, t1)
-                        tracer.packets = True
+                        tracer.packets = tracer.reorder = True
                     return warmed(fn)
                 # Every timed call follows an untimed one of the same contender (common.warmed;
                 # the Embree workers do the same in _worker_trace).
-                fns = {"ids": ours("ids", True), "ids 1by1": ours("ids", False)}
+                # "ids in order": the caller's order kept (tracer.reorder = False; cpp/ray_order.h).
+                fns = {"ids": ours("ids", True), "ids in order": ours("ids", True, False), "ids 1by1": ours("ids", False)}
                 if not occl:
                     fns["full"] = ours("full", True)
                 if emb is not None:
@@ -216,14 +228,16 @@ def main(argv=None) -> int:
                 e_ids = row.get("e ids", float("nan"))
                 e_full = row.get("e full", e_ids)
                 f2 = lambda x: f"{x:.2f}"  # noqa: E731
-                trace_rows.append((T, name, th, n, f"{row['share'] * 100:.0f}%",
-                                   f2(row["ids"]), f2(row["ids 1by1"]), f2(e_ids), f2(row["ids"] / e_ids),
+                trace_rows.append((T, name, th, n, f"{row['share'] * 100:.0f}%", f"{reordered * 100:.0f}%",
+                                   f2(row["ids"]), f2(row["ids in order"]), f2(row["ids 1by1"]), f2(e_ids),
+                                   f2(row["ids"] / e_ids), f2(row["ids in order"] / e_ids),
                                    f2(row["ids 1by1"] / e_ids),
                                    "-" if occl else f2(row["full"]), "-" if occl else f2(e_full),
                                    "-" if occl else f2(row["full"] / e_full),
                                    int(ours_hit.sum()), diff))
                 print(f"T={T} {name:>10} threads={th}: ours {row['ids']:.2f} Mrays/s "
-                      f"({row['share'] * 100:.0f}% in packets; ray by ray {row['ids 1by1']:.2f}), embree {e_ids:.2f}: "
+                      f"({row['share'] * 100:.0f}% in packets, {reordered * 100:.0f}% reordered; caller's order "
+                      f"{row['ids in order']:.2f}; ray by ray {row['ids 1by1']:.2f}), embree {e_ids:.2f}: "
                       f"ratio {row['ids'] / e_ids:.2f} (ray by ray {row['ids 1by1'] / e_ids:.2f})"
                       + ("" if occl else f"; full record ours {row['full']:.2f} vs embree output=1 {e_full:.2f}: "
                                          f"{row['full'] / e_full:.2f}")
@@ -241,9 +255,12 @@ def main(argv=None) -> int:
           "geometric and shading normals, object, material) vs Embree `run(output=1)` (tfar, u, v, "
           "unnormalised Ng, primID, geomID). Ours runs coherent packets of 16 rays where they apply "
           "(`packets`: share of rays; cpp/frustum.h) and ray by ray elsewhere; 'ray by ray' is the "
-          "same call with `tracer.packets = False`. Embree on N > 1 threads: N processes.", "",
-          markdown_table(["triangles", "rays", "threads", "N", "in packets", "ours ids", "ours ids ray by ray",
-                          "embree ids", "ours/embree", "ray by ray/embree", "ours full", "embree full",
+          "same call with `tracer.packets = False`. Rays given in image rows are traced 4 rows at a "
+          "time (`reordered`: share of rays; cpp/ray_order.h); 'caller's order' is the same call with "
+          "`tracer.reorder = False`. Embree on N > 1 threads: N processes.", "",
+          markdown_table(["triangles", "rays", "threads", "N", "in packets", "reordered", "ours ids",
+                          "ours ids caller's order", "ours ids ray by ray", "embree ids", "ours/embree",
+                          "caller's order/embree", "ray by ray/embree", "ours full", "embree full",
                           "full ours/embree", "hits (ours)", "hit/miss differing"], trace_rows), ""]
     path = write_out("vs_embree.md", "\n".join(md))
     print(f"wrote {path}")
