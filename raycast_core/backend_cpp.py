@@ -198,8 +198,9 @@ class CppTracer:
     def reorder(self) -> bool:
         """With ``packets``: ``intersect``, ``intersect_ids`` and ``occluded`` trace rays given in
         image rows (scanline order, or the rows of an object's pixels) 4 rows at a time, so that a
-        packet covers 4 x 4 pixels instead of 16 x 1 (cpp/ray_order.h; default on). Batches in
-        another order (4 x 4 blocks already, random rays) keep it. Results are bit-identical
+        packet covers 4 x 4 pixels instead of 16 x 1 (cpp/ray_order.h; default on), on scenes
+        whose BVH outgrows the L2 cache. Batches in another order (4 x 4 blocks already, random
+        rays) and small scenes keep it. Results are bit-identical
         either way; ``last_reordered_rays`` says how many rays the last query reordered."""
         return bool(self._core.reorder)
 

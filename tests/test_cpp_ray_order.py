@@ -1,23 +1,52 @@
 """Rays given in image rows traced 4 rows at a time (cpp/ray_order.h, CppTracer.reorder):
 intersect, intersect_ids and occluded must give bit-identical results with reorder on and off,
 whatever the order of the batch, and every ray must be traced exactly once. The order is taken
-only where it pays (scanline rows, the rows of an object's pixels), never for batches already in
-4 x 4 blocks, shuffled or incoherent rays, and never without packets: asserted through
-last_reordered_rays. Equality is exact: the order only changes which rays share a packet, and
-a packet gives each ray the result it gets alone (test_cpp_packets.py).
+only where it pays (scanline rows, the rows of an object's pixels, on scenes whose BVH outgrows
+the L2 cache), never for batches already in 4 x 4 blocks, shuffled or incoherent rays, small
+scenes, and never without packets: asserted through last_reordered_rays. Equality is exact: the
+order only changes which rays share a packet, and a packet gives each ray the result it gets
+alone (test_cpp_packets.py).
 """
 import numpy as np
 import pytest
 
 from raycast_core import Material, RenderSettings, SceneBuilder
+from raycast_core.scene import VIS_ALL, VIS_SHADOW
 
+from core_helpers import uv_sphere
 from test_cpp_packets import build, camera, packets_possible, salt, secondary
+
+# Latitude bands of the UV-sphere meshes here: 102k triangles, 6.8 MB of BVH and leaf data, more
+# than any L2 cache (ray_order.h order_pays: smaller scenes keep the caller's order).
+BIG = 160
+
+
+def big(kind):
+    """test_cpp_packets.build(kind) with a finer main mesh; "mesh": that mesh alone; "mixed":
+    with a second mesh, analytic spheres and a floor plane; "masked": the second mesh hidden
+    from shadow rays."""
+    b = SceneBuilder()
+    b.add_material(Material())
+    b.add_object("mesh")
+    b.add_mesh(*uv_sphere(BIG))
+    if kind != "mesh":
+        b.add_object("cube-ish", visibility=(VIS_ALL & ~VIS_SHADOW) if kind == "masked" else VIS_ALL)
+        b.add_mesh(*uv_sphere(6, center=(1.6, 0.3, -0.4), r=0.5), object_id=1)
+        b.add_object("balls")
+        b.add_sphere((-1.5, 0.2, 0.3), 0.45, object_id=2)
+        b.add_sphere((0.2, -1.6, 0.9), 0.3, object_id=2)
+        b.add_object("floor")
+        b.add_plane((0, 0, -1.2), (0, 0, 1), object_id=3)
+    return b.build()
 
 
 def cpp_tracer(scene, threads=2, two_level=False, **kw):
     from raycast_core.backend_cpp import CppTracer
-    return CppTracer(scene, RenderSettings(precision=kw.pop("precision", "float32"), threads=threads, **kw),
-                     two_level=two_level)
+    tr = CppTracer(scene, RenderSettings(precision=kw.pop("precision", "float32"), threads=threads, **kw),
+                   two_level=two_level)
+    info = tr.bvh_info()
+    tr.outgrows_l2 = info["traversal_bytes"] > info["l2_bytes"]
+    return tr
 
 
 def on_off(tr, fn):
@@ -57,6 +86,7 @@ def pixel_orders(res):
     return {
         "scanline": (np.arange(res * res), True),
         "bottom up": (((res - 1 - r) * res + c), True),
+        "right to left": ((r * res + (res - 1 - c)), True),
         "boustrophedon": (snake, False),   # no jump at a row's end: rows are not found
         "4x4 blocks": (blocks, False),
         "shuffled": (np.random.default_rng(3).permutation(res * res), False),
@@ -67,9 +97,10 @@ def pixel_orders(res):
 @pytest.mark.parametrize("kind", ["mesh", "mixed", "masked"])
 @pytest.mark.parametrize("threads", [1, 2])
 def test_reorder_matches_the_callers_order(kind, two_level, threads):
-    tr = cpp_tracer(build(kind), threads=threads, two_level=two_level)
+    tr = cpp_tracer(big(kind), threads=threads, two_level=two_level)
     if not packets_possible(tr):
         pytest.skip("no AVX2: the packet path, and with it the reordering, does not apply")
+    assert tr.outgrows_l2
     res = 160
     o, d, t0, t1 = camera(res)
     for name, (order, reordered) in pixel_orders(res).items():
@@ -85,7 +116,7 @@ def test_reorder_matches_the_callers_order(kind, two_level, threads):
 
 
 def test_reorder_with_hard_cases_and_odd_sizes():
-    tr = cpp_tracer(build("mixed"))
+    tr = cpp_tracer(big("mixed"))
     if not packets_possible(tr):
         pytest.skip("no AVX2")
     o, d, t0, t1 = salt(*camera(150))
@@ -112,6 +143,8 @@ def closed_box_scene():
     b.add_mesh(v, f)
     b.add_object("ball")
     b.add_sphere((0.3, 0.5, -0.2), 0.6, object_id=1)
+    b.add_object("fine ball")
+    b.add_mesh(*uv_sphere(BIG, center=(-0.6, 0.9, 0.4), r=0.5), object_id=2)
     return b.build()
 
 
@@ -123,6 +156,7 @@ def test_every_ray_is_traced_exactly_once(ragged):
     tr = cpp_tracer(closed_box_scene())
     if not packets_possible(tr):
         pytest.skip("no AVX2")
+    assert tr.outgrows_l2
     res = 200
     o, d, t0, t1 = camera(res, origin=(0.0, -1.0, 0.1), half=0.8)
     if ragged:
@@ -140,17 +174,26 @@ def test_every_ray_is_traced_exactly_once(ragged):
     np.testing.assert_array_equal(tr.intersect(o, d, t0, t1).prim_id, h.prim_id)
 
 
-def test_no_reorder_where_packets_do_not_apply():
+def test_no_reorder_where_it_does_not_pay_or_packets_do_not_apply():
     o, d, t0, t1 = camera(128)
+    scene = big("mesh")
+    tr = cpp_tracer(scene)
+    if not packets_possible(tr):
+        pytest.skip("no AVX2")
+    tr.intersect_ids(o, d, t0, t1)
+    assert tr.last_reordered_rays > 0  # the batch does qualify
     # Windows under kOrderMinWindow rays (a small batch on 2 threads) keep the caller's order.
-    tr = cpp_tracer(build("mesh"), threads=2)
     tr.intersect_ids(o[:8000], d[:8000], t0[:8000], t1[:8000])
     assert tr.last_reordered_rays == 0
+    # A scene whose BVH fits the L2 cache.
+    small = cpp_tracer(build("mesh"))
+    assert not small.outgrows_l2
+    assert assert_same(small, o, d, t0, t1) == 0
     for kw in ({"precision": "float64"}, {"triangle_test": "moller_trumbore"}):
-        tr = cpp_tracer(build("mesh"), **kw)
+        tr = cpp_tracer(scene, **kw)
         tr.intersect_ids(o, d, t0, t1)
         assert tr.last_reordered_rays == 0, kw
-    tr = cpp_tracer(build("mesh"))
+    tr = cpp_tracer(scene)
     tr.packets = False
     tr.intersect_ids(o, d, t0, t1)
     assert tr.last_reordered_rays == 0
@@ -161,3 +204,90 @@ def test_no_reorder_where_packets_do_not_apply():
     rd /= np.linalg.norm(rd, axis=1, keepdims=True)
     tr.packets = True
     assert assert_same(tr, ro, rd, np.zeros(20000), np.full(20000, np.inf)) == 0
+
+
+def permutation(o, d, b, e, extent=2.0):
+    from raycast_core import _core
+    f = lambda x: np.ascontiguousarray(x, np.float32)  # noqa: E731
+    n = len(o)
+    return _core.ray_order_permutation(f(o), f(d), f(np.zeros(n)), f(np.full(n, np.inf)), extent, b, e)
+
+
+def packet_spans(perm, width):
+    """Per packet of 16 consecutive rays of perm (pixel indices of a width-wide image): (rows
+    spanned - 1, columns spanned - 1)."""
+    r, c = np.divmod(perm[: len(perm) // 16 * 16].reshape(-1, 16), width)
+    return np.ptp(r, axis=1), np.ptp(c, axis=1)
+
+
+@pytest.mark.parametrize("flip", [False, True])
+def test_the_order_makes_4x4_packets(flip):
+    """A window of whole rows in scanline order (left to right, or right to left: flip) becomes
+    4 x 4 blocks, every packet one block; the caller's packets were 16 x 1."""
+    res = 512
+    o, d, _, _ = camera(res)
+    idx = np.arange(res * res)
+    if flip:  # each row right to left
+        r, c = np.divmod(idx, res)
+        idx = r * res + (res - 1 - c)
+    o, d = o[idx], d[idx]
+    b = 64 * res  # a window of 16 whole rows
+    perm = permutation(o, d, b, b + 16 * res)
+    assert perm is not None
+    assert np.array_equal(np.sort(perm), np.arange(b, b + 16 * res))
+    dr, dc = packet_spans(idx[perm], res)
+    assert np.all(dr == 3) and np.all(dc == 3)
+
+
+def test_rows_of_different_lengths_and_with_holes():
+    """Only the pixels in a ring (rows of varying start, length, and with a hole in the middle),
+    in row order: most packets are 4 rows x 4 columns; the caller's cover 1 or 2 rows."""
+    res = 400
+    o, d, _, _ = camera(res)
+    r, c = np.divmod(np.arange(res * res), res)
+    rad = np.hypot(r - res / 2, c - res / 2)
+    keep = np.nonzero((rad < 0.48 * res) & (rad > 0.2 * res))[0]
+    o, d = o[keep], d[keep]
+    b = len(keep) // 2 - 4096
+    perm = permutation(o, d, b, b + 8192)
+    assert perm is not None
+    assert np.array_equal(np.sort(perm), np.arange(b, b + 8192))
+    dr, dc = packet_spans(keep[perm], res)
+    square = np.mean((dr == 3) & (dc <= 4))
+    dr0, dc0 = packet_spans(keep[np.arange(b, b + 8192)], res)
+    assert square > 0.75, square
+    assert np.mean(dr0 == 3) == 0
+
+
+def test_the_order_is_a_permutation_of_any_window():
+    """Random rows (lengths 1 to 300, either direction, with noise, ties, NaN and inf rays, random
+    cuts at the window's ends) and random rays: whenever an order is given, it is a permutation
+    of the window."""
+    rng = np.random.default_rng(11)
+    given = 0
+    for case in range(300):
+        rows = []
+        y = 0.0
+        while sum(len(x) for x in rows) < 3000:
+            n = int(rng.integers(1, 300))
+            step = 1e-3 * rng.choice([1.0, -1.0] if case % 3 == 0 else [1.0])
+            x = np.arange(n) * step + rng.normal(scale=2e-4 if case % 2 else 0.0, size=n)
+            rows.append(np.stack([x, np.full(n, y), np.ones(n)], 1))
+            y += 1e-3
+        d = np.concatenate(rows)
+        if case % 4 == 1:
+            d[rng.integers(0, len(d), 20)] = np.nan
+        if case % 4 == 2:
+            d[rng.integers(0, len(d), 20), 0] = np.inf
+        if case % 5 == 3:
+            d = rng.normal(size=d.shape)
+        d /= np.linalg.norm(np.nan_to_num(d, posinf=1.0), axis=1, keepdims=True)
+        o = np.zeros_like(d) if case % 2 else rng.normal(scale=1e-3, size=d.shape)
+        n = len(d)
+        b = int(rng.integers(0, n - 1024))
+        e = min(n, b + int(rng.integers(1024, 8193)))
+        perm = permutation(o, d, b, e)
+        if perm is not None:
+            given += 1
+            assert np.array_equal(np.sort(perm), np.arange(b, e)), case
+    assert given > 50  # the cases do reach the reordering

@@ -41,6 +41,7 @@
 //            the same tile written into the frame's passes (frame_passes.h)
 // Ray arrays must be in the tracer precision (the Python wrapper converts).
 // thread_pool_helpers() -> int: helper threads started by the pool (threads.h).
+// ray_order_permutation(...): the order ray_order.h gives one window (bindings_batch.h; tests).
 // Functions (bindings_film.h): pixel_samples(x0, y0, x1, y1, samples, seed) -> (px, py, rows, cols);
 //   camera_rays(camera, px, py) -> (origins, directions, tmin, tmax) float64;
 //   splat(px, py, values, x0, y0, x1, y1, width, height, samples, filter_kind, filter_width) -> (h,w,4) f32.
@@ -410,6 +411,7 @@ NB_MODULE(_core, m) {
     m.attr("MAX_FILTER_WIDTH") = kMaxFilterWidth;
     // Helper threads the pool has started (threads.h; for tests: a forked child starts with none).
     m.def("thread_pool_helpers", []() { return ThreadPool::instance().helpers(); });
+    m.def("ray_order_permutation", &ray_order_permutation);  // bindings_batch.h (tests)
     bind_tracer<float>(m, "Tracer32");
     bind_tracer<double>(m, "Tracer64");
     m.def("pixel_samples", &py_pixel_samples, nb::arg("x0"), nb::arg("y0"), nb::arg("x1"), nb::arg("y1"),

@@ -2,18 +2,24 @@
 // included by bindings.cpp after bindings_gil.h and bindings_arrays.h.
 //
 // run_windows(tracer, r, threads, packets, reorder, batch, stats): parallel_for over r's rays in
-// windows (ray_order.h: order_chunk rays where the windows may be reordered, else kChunk), with
-// the GIL released; batch(count, idx, at) traces one window (position j < count: ray at(j) of
-// index idx(j), in coherent order where ray_order.h applies) and returns the rays it traced in
-// packets. stats: {rays in packets, rays reordered}, summed over the windows.
+// windows (ray_order.h: order_chunk rays where the windows may be reordered, order_pays, else
+// kChunk; at most kOrderWindow either way), with the GIL released; batch(count, idx, at) traces
+// one window (position j < count: ray at(j) of index idx(j), in coherent order where ray_order.h
+// applies) and returns the rays it traced in packets. stats: {rays in packets, rays reordered},
+// summed over the windows.
+// ray_order_permutation(o, d, tmin, tmax, extent, b, e) -> (e-b,) int64 ray indices or None: the
+// order coherent_order gives the window [b, e) of a float32 batch (for tests).
 #pragma once
 
 namespace {
 
+// A window holds at most kOrderWindow rays (callers size per-window buffers by it).
+static_assert(kChunk <= kOrderWindow, "a window is a chunk of kChunk or order_chunk <= kOrderWindow rays");
+
 template <typename Real, typename Batch>
 void run_windows(const Tracer<Real> &tracer, const RayArrays<Real> &r, int threads, bool packets, bool reorder,
                  Batch &&batch, size_t (&stats)[2]) {
-    const size_t order = reorder && packets && tracer.packets_apply() ? order_chunk(r.n, threads) : 0;
+    const size_t order = reorder && packets && tracer.packets_apply() && order_pays(tracer) ? order_chunk(r.n, threads) : 0;
     reorder = order > 0;
     const size_t chunk = reorder ? order : kChunk;
     const size_t W = size_t(parallel_workers(r.n, threads, chunk));
@@ -30,6 +36,18 @@ void run_windows(const Tracer<Real> &tracer, const RayArrays<Real> &r, int threa
         stats[0] += in_packets[w];
         stats[1] += reordered[w];
     }
+}
+
+nb::object ray_order_permutation(const AnyArray &o, const AnyArray &d, const AnyArray &tmin, const AnyArray &tmax,
+                                 double extent, size_t b, size_t e) {
+    const RayArrays<float> r = check_rays<float>(o, d, tmin, tmax);
+    if (b > e || e > r.n || e - b > kOrderWindow)
+        fail("window [b, e) must lie in the batch and hold at most " + std::to_string(kOrderWindow) + " rays");
+    OrderScratch<Ray<float>> s;
+    if (!coherent_order(b, e, r.n, float(extent), [&](size_t i) { return ray_at(r, i); }, s)) return nb::none();
+    auto perm = alloc<int64_t>(e - b, 0);
+    for (size_t j = 0; j < e - b; ++j) perm[j] = int64_t(b + s.perm[j]);
+    return nb::cast(to_numpy(perm, {e - b}));
 }
 
 }  // namespace

@@ -5,31 +5,39 @@
 // In:  rays [b, e) of a batch of n rays through ray_at(i) -> Ray<float> (the window: one
 //      parallel_for chunk of up to kOrderWindow rays; rays b - 1 and e are read too where they
 //      exist), the extent of the scene (largest side of the BVH root box).
-// Out: coherent_order(...) == true and s.perm[0 .. e-b) = the window's ray indices in the new
-//      order; false: keep the caller's order (s.perm unused).
+// Out: coherent_order(...) == true, s.perm[0 .. e-b) = the window's positions (ray b + p) in
+//      the new order and s.sorted the rays in it; false: keep the caller's order.
 //
 // Method: rows, then 4 rows in lockstep. The position along a row is the ray component (of the
-// direction, or of the origin over the extent) that the sampled packets move furthest one way;
-// it changes a little from ray to ray along a row and jumps back at a row's end, where a new row
-// starts (a step over kOrderBreak times its shorter neighbour: steps grow smoothly where a row
-// crosses a curved surface at a grazing angle). Rows need not have one length (the shadow rays
-// of an object's pixels: as many per row as the object covers). Each group of 4 consecutive rows
-// is aligned at the middle of its first row (binary search on each row's positions; a row
-// running the other way is read backwards) and emitted in blocks of 4 rays of each row in turn,
-// so that a packet of 16 consecutive rays covers 4 x 4 pixels; rays that would shift the blocks
-// off the packet boundaries wait until the group's end. O(window), no sort; rays keep their rows.
+// direction, or of the origin over the extent) whose steps in the sampled packets go one way
+// (the row direction) most consistently, and of those the one that moves furthest; it changes a little from ray to ray along a row and jumps back at a row's
+// end, where a new row starts: a step against the row direction of more than kOrderBreak times
+// the larger of cunit (the samples' median step of the position) and the shorter of its two
+// neighbouring steps (steps grow smoothly where a row crosses a curved surface at a grazing
+// angle); a non-finite step too. A jump forward (a hole in a row, a second object) stays inside
+// the row. Rows need not have one length (the shadow rays of an object's pixels: as many per row
+// as the object covers). Each group of 4 consecutive rows is aligned at the middle of its first
+// row (binary search on each row's positions; a row running the other way is read backwards)
+// and emitted in blocks of 4 rays of each row in turn, so that a packet of 16 consecutive rays
+// covers 4 x 4 pixels. Before each whole block, the rays emitted since the last packet boundary
+// (a group's ragged left edge, a cut row's or an earlier group's tail) are moved to the end of
+// the group, so that the whole blocks start on packet boundaries. O(window), no sort.
 //
 // When it applies (tests 1 and 2 look at kOrderSamples of the caller's packets only):
-//  1. most sampled packets are coherent (make_packet's direction-spread test): no order makes
-//     random rays coherent, so an incoherent batch pays for the samples only;
-//  2. the sampled packets are long and thin: their span (largest component range) is more than
-//     kOrderMinSpan median steps (largest component difference of consecutive rays), and the
-//     position moves one way at almost every step (kOrderMonotonic: 4 x 4 blocks step back every
-//     4th ray and fail, as do packets already square);
+//  1. at most half of the sampled packets fail the direction-spread test of make_packet (its
+//     wider limit): no order makes random rays coherent, so an incoherent batch pays for the
+//     samples only;
+//  2. the sampled packets are long and thin: their mean span (largest component range) is more
+//     than kOrderMinSpan median steps (largest component difference of consecutive rays), and
+//     the position moves the same way at almost every step of every sampled packet
+//     (kOrderMonotonic: 4 x 4 blocks step back every 4th ray and fail, as do rows that run both
+//     ways);
 //  3. the window has at least 2 whole rows (one pass over it finds them); a row cut by the
-//     window's start or end keeps its order.
+//     window's start or end is not part of a group (its rays stay in order, apart from the tail
+//     moved as above).
 // The order never changes a result: every ray is traced by itself or in a packet, with
 // identical results either way (tracer_packet.h); only which rays share a packet changes.
+// Whether a tracer's scene is worth it at all: order_pays.
 #pragma once
 
 #include <algorithm>
@@ -44,25 +52,29 @@
 
 namespace rc {
 
-// Rays per window (one parallel_for chunk): 16 rows of a 512-wide image (8192: +3 to +4 % over
-// 4096 on the benchmark's primary and shadow rays, fewer rows cut by a window's ends); the
-// least (order_chunk).
+// Rays per window (one parallel_for chunk): 16 rows of a 512-wide image (against 4096: fewer rows
+// cut by a window's ends; measured on the benchmark's shadow rays, docs/benchmarks.md, stop 18).
 constexpr size_t kOrderWindow = 8192;
+// The smallest window that is reordered (order_chunk): below, the samples would be a large part
+// of a window that holds 4 rows of small images only.
 constexpr size_t kOrderMinWindow = 1024;
-// Sampled packets per window; their span in median steps above which rows are merged; a row ends
-// at a step longer than kOrderBreak median steps.
+// Sampled packets per window; the least mean span of a sampled packet, in median steps, for which
+// the window is reordered; a row ends at a step back of more than kOrderBreak local steps.
 constexpr size_t kOrderSamples = 8;
 constexpr float kOrderMinSpan = 9.0f;
 constexpr float kOrderBreak = 8.0f;
-// Least balance of the position's step signs in the sampled packets (1: every step one way).
+// Least share of the position's steps in the sampled packets that go the row direction, net of
+// those that go back (1: every step one way).
 constexpr float kOrderMonotonic = 0.8f;
 
 // One worker's buffers, reused from window to window; R: the batch's ray type (Ray<float>).
 template <typename R>
 struct OrderScratch {
-    std::vector<float> c, step;       // each ray's position along its row; the step to it
-    std::vector<uint32_t> row, perm, rest;  // row starts (window positions); the new order (ray indices)
-    std::vector<R> sorted;            // sorted[j] = ray perm[j]: the window's rays in the new order
+    std::vector<float> c, step;  // each ray's position along its row; the signed step to it
+    // Window positions (ray b + position): row starts; the new order; rays waiting for a group's end.
+    std::vector<uint32_t> row, perm, rest;
+    std::vector<R> sorted;       // sorted[j] = ray b + perm[j]: the window's rays in the new order
+    bool busy = false;           // in_coherent_order on this thread is using it
 };
 
 // Component k of ray r as ray_order compares them: k < 3 the direction, else the origin / extent.
@@ -88,11 +100,11 @@ bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, 
     const float inv_extent = 1.0f / extent;
     constexpr float max_spread = std::max(kPacketMaxDirSpread, kPacketMaxDirSpreadPointOrigin);
     // Samples: Q packets evenly spread over the window. Test 1 (direction spread), their steps
-    // (median: the unit of test 2) and spans; the component that moves furthest one way from a
-    // packet's first ray to its last, summed with signs over the packets (the position along a
-    // row: monotonic along the whole row, as a component symmetric about the row's middle, which
-    // moves one way in its left half and back in its right half, is not); per component the
-    // balance of its steps' signs (15 of 15 along a row, 9 of 15 in 4 x 4 blocks: test 2).
+    // (median: the unit of test 2) and spans; per component the signs of its steps summed over
+    // all sampled packets (along rows that all run one way: 15 of 15 per packet, less one where
+    // a packet crosses a row's end; 9 of 15 in 4 x 4 blocks; about 0 for a component symmetric
+    // about the rows' middle, which moves one way in the left half and back in the right) and how
+    // far it moves from a packet's first ray to its last.
     size_t firsts[Q], incoherent = 0;
     for (size_t q = 0; q < Q; ++q) {
         const size_t first = firsts[q] = b + (m / K) * q / Q * K;
@@ -111,7 +123,7 @@ bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, 
     }
     float steps[Q * (K - 1)];
     size_t n_steps = 0;
-    float span_sum = 0, travel[6] = {0, 0, 0, 0, 0, 0}, balance[6] = {0, 0, 0, 0, 0, 0};
+    float span_sum = 0, travel[6] = {0, 0, 0, 0, 0, 0}, signs[6] = {0, 0, 0, 0, 0, 0};
     for (size_t q = 0; q < Q; ++q) {
         const size_t first = firsts[q];
         float lo[6], hi[6], x0[6], sign[6] = {0, 0, 0, 0, 0, 0};
@@ -131,17 +143,22 @@ bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, 
         float span = 0;
         for (int k = 0; k < 6; ++k) {
             span = std::max(span, hi[k] - lo[k]);
-            travel[k] += order_component(prev, k, inv_extent) - x0[k];
-            balance[k] += std::fabs(sign[k]);
+            travel[k] += std::fabs(order_component(prev, k, inv_extent) - x0[k]);
+            signs[k] += sign[k];
         }
         span_sum += span;
     }
     std::nth_element(steps, steps + n_steps / 2, steps + n_steps);
     const float unit = steps[n_steps / 2];
     if (!(unit > 0) || !std::isfinite(unit) || !(span_sum > kOrderMinSpan * unit * float(Q))) return false;
-    int axis = 0;
-    for (int k = 1; k < 6; ++k) if (std::fabs(travel[k]) > std::fabs(travel[axis])) axis = k;
-    if (!(balance[axis] >= kOrderMonotonic * float(Q * (K - 1)))) return false;
+    // The position: of the components whose steps go one way most often (within 2 steps of the
+    // most), the one that moves furthest.
+    float most = 0;
+    for (int k = 0; k < 6; ++k) most = std::max(most, std::fabs(signs[k]));
+    int axis = -1;
+    for (int k = 0; k < 6; ++k)
+        if (std::fabs(signs[k]) >= most - 2 && (axis < 0 || travel[k] > travel[axis])) axis = k;
+    if (axis < 0 || !(std::fabs(signs[axis]) >= kOrderMonotonic * float(Q * (K - 1)))) return false;
     // Pass over the window: each ray's position and the step to it from the ray before; then the
     // row starts (test 3): a step of more than kOrderBreak times the shorter of its neighbours
     // (and of cunit, the sampled packets' median step of the position). A NaN position (an
@@ -157,34 +174,38 @@ bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, 
             const size_t first = firsts[q];
             float x0 = order_component(ray_at(first), axis, inv_extent);
             for (size_t j = 1; j < K; ++j) {
-                const float x1 = order_component(ray_at(first + j), axis, inv_extent);
-                dc[n_dc++] = std::fabs(x1 - x0);
+                const float x1 = order_component(ray_at(first + j), axis, inv_extent), dx = std::fabs(x1 - x0);
+                if (dx == dx) dc[n_dc++] = dx;  // no NaN: nth_element needs an ordering
                 x0 = x1;
             }
         }
+        if (n_dc == 0) return false;
         std::nth_element(dc, dc + n_dc / 2, dc + n_dc);
         cunit = dc[n_dc / 2];
     }
     if (!(cunit > 0) || !std::isfinite(cunit)) return false;
+    const float back = signs[axis] > 0 ? -1.0f : 1.0f;  // a step back: step * back > 0
     auto pos = [&](const R &r) {
         const float x = order_component(r, axis, inv_extent);
         return x == x ? x : -INFINITY;
     };
     for (size_t j = 0; j < m; ++j) s.c[j] = pos(ray_at(b + j));
     s.step[0] = s.step[m] = 0;  // step[j]: from ray j - 1 to ray j; step[0], step[m]: none
-    for (size_t j = 1; j < m; ++j) s.step[j] = std::fabs(s.c[j] - s.c[j - 1]);
+    for (size_t j = 1; j < m; ++j) s.step[j] = s.c[j] - s.c[j - 1];
     s.row.clear();
     s.row.push_back(0);
-    for (size_t j = 1; j < m; ++j) {
-        const float near = std::max(cunit, std::min(s.step[j - 1], s.step[j + 1]));
-        if (!(s.step[j] <= kOrderBreak * near)) s.row.push_back(uint32_t(j));
-    }
+    auto breaks = [&](float step, float before, float after) {
+        const float near = std::max(cunit, std::min(std::fabs(before), std::fabs(after)));
+        return !std::isfinite(step) || step * back > kOrderBreak * near;
+    };
+    for (size_t j = 1; j < m; ++j)
+        if (breaks(s.step[j], s.step[j - 1], s.step[j + 1])) s.row.push_back(uint32_t(j));
     s.row.push_back(uint32_t(m));
     // A row cut by the window's start or end (no jump from the ray before / to the ray after the
     // window: rays b - 1, e of the batch) keeps its order, alone; the others form the groups.
     const size_t nrows = s.row.size() - 1;
-    const bool cut_first = b > 0 && std::fabs(pos(ray_at(b - 1)) - s.c[0]) <= kOrderBreak * std::max(cunit, s.step[1]);
-    const bool cut_last = e < n && std::fabs(pos(ray_at(e)) - s.c[m - 1]) <= kOrderBreak * std::max(cunit, s.step[m - 1]);
+    const bool cut_first = b > 0 && !breaks(s.c[0] - pos(ray_at(b - 1)), s.step[1], s.step[1]);
+    const bool cut_last = e < n && !breaks(pos(ray_at(e)) - s.c[m - 1], s.step[m - 1], s.step[m - 1]);
     const size_t g0 = cut_first ? 1 : 0, g1 = std::max(g0, nrows - (cut_last ? 1 : 0));
     if (g1 - g0 < 2) return false;  // fewer than 2 whole rows
     // Each group of 4 rows in lockstep, aligned at the middle of its first row: row i's ray
@@ -194,16 +215,16 @@ bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, 
     // silhouette the surface turns away, and the positions of one column drift apart).
     s.perm.resize(m);
     size_t out = 0;
-    for (uint32_t j = 0; j < s.row[g0]; ++j) s.perm[out++] = uint32_t(b + j);
+    for (uint32_t j = 0; j < s.row[g0]; ++j) s.perm[out++] = j;
     for (size_t g = g0; g < g1; g += 4) {
         const size_t rows = std::min<size_t>(4, g1 - g);
         long first[4], len[4], dir[4], start[4];
         for (size_t i = 0; i < rows; ++i) {
             const long r0 = long(s.row[g + i]), r1 = long(s.row[g + i + 1]);
-            const bool back = s.c[size_t(r1 - 1)] < s.c[size_t(r0)];
-            first[i] = back ? r1 - 1 : r0;
+            const bool reversed = s.c[size_t(r1 - 1)] < s.c[size_t(r0)];
+            first[i] = reversed ? r1 - 1 : r0;
             len[i] = r1 - r0;
-            dir[i] = back ? -1 : 1;
+            dir[i] = reversed ? -1 : 1;
         }
         const float C = s.c[size_t(first[0] + dir[0] * (len[0] / 2))];
         long kmin = 0, kmax = 0;
@@ -224,8 +245,8 @@ bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, 
         }
         // Packets are kPacket consecutive rays from the window's start, so a block of fewer
         // (a row's ends, a group of fewer than 4 rows) would put every later packet across two
-        // blocks: before a whole block, the rays that keep it from starting a packet wait in
-        // `rest` (at most kPacket - 1: the end of a left edge), emitted at the group's end.
+        // blocks: before a whole block, the rays emitted since the last packet boundary (at most
+        // kPacket - 1; from this group's left edge, or earlier) wait in `rest` for the group's end.
         s.rest.clear();
         for (long k = kmin; k < kmax; ++k) {
             long count = 0;
@@ -235,15 +256,29 @@ bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, 
                 for (; out % size_t(kPacket); --out) s.rest.push_back(s.perm[out - 1]);
             for (size_t i = 0; i < rows; ++i) {
                 const long p0 = std::max(0L, start[i] + 4 * k), p1 = std::min(len[i], start[i] + 4 * k + 4);
-                for (long p = p0; p < p1; ++p) s.perm[out++] = uint32_t(b + size_t(first[i] + dir[i] * p));
+                for (long p = p0; p < p1; ++p) s.perm[out++] = uint32_t(first[i] + dir[i] * p);
             }
         }
         for (auto it = s.rest.rbegin(); it != s.rest.rend(); ++it) s.perm[out++] = *it;
     }
-    for (uint32_t j = s.row[g1]; j < m; ++j) s.perm[out++] = uint32_t(b + j);
+    for (uint32_t j = s.row[g1]; j < m; ++j) s.perm[out++] = j;
     s.sorted.resize(m);
-    for (size_t j = 0; j < m; ++j) s.sorted[j] = ray_at(s.perm[j]);
+    for (size_t j = 0; j < m; ++j) s.sorted[j] = ray_at(b + s.perm[j]);
     return true;
+}
+
+// Whether a tracer's queries gain from the order: where its BVHs and leaf data outgrow the L2
+// cache (Bvh::traversal_bytes, as for prefetching), a packet of 16 x 1 rays fetches nodes a
+// 4 x 4 packet does not; below, the nodes are cached either way and the reordering is pure cost.
+// Measured (vs_embree.py, docs/benchmarks.md, stop 18), scanline primary rays with / without:
+// 960 triangles (62 KB) 0.79x, 9800 (0.67 MB) 0.96x, 99k (6.7 MB) 1.02-1.10x, 1M 1.04-1.10x.
+// The bytes are the bottom-level BVHs' (a two-level tracer's top level is small), as
+// bvh_info()["traversal_bytes"] reports them.
+template <typename Tracer>
+bool order_pays(const Tracer &tr) {
+    size_t bytes = 0;
+    for (size_t i = 0; i < tr.num_blas(); ++i) bytes += tr.blas(i).traversal_bytes;
+    return bytes > l2_cache_bytes();
 }
 
 // The parallel_for chunk of a batch of n rays that may be reordered: kOrderWindow, but small
@@ -255,20 +290,34 @@ inline size_t order_chunk(size_t n, int threads) {
     return c >= kOrderMinWindow ? c : 0;
 }
 
+// One scratch per thread and ray type (pool helpers and callers keep theirs: about 400 KB for a
+// full window, held for the thread's life).
+template <typename R>
+OrderScratch<R> &order_scratch() {
+    static thread_local OrderScratch<R> s;
+    return s;
+}
+
 // Runs batch(count, idx, at) on the window [b, e) of a batch of n rays: position j < count holds
 // the ray at(j) of index idx(j), in coherent order where coherent_order applies (and `enabled`;
 // `reordered` then grows by the window's size), else idx(j) = b + j. Returns what batch returns
-// (the rays it traced in packets).
+// (the rays it traced in packets). A call nested in batch on the same thread keeps its order
+// (the scratch is in use).
 template <typename Tracer, typename RayAt, typename Batch>
 size_t in_coherent_order(const Tracer &tr, size_t b, size_t e, size_t n, bool enabled, RayAt &&ray_at,
                          size_t &reordered, Batch &&batch) {
     using R = std::decay_t<decltype(ray_at(b))>;
-    static thread_local OrderScratch<R> s;  // per thread (pool helpers and callers), reused
-    if (enabled && coherent_order(b, e, n, tr.packet_extent(), ray_at, s)) {
+    OrderScratch<R> &s = order_scratch<R>();
+    if (enabled && !s.busy && coherent_order(b, e, n, tr.packet_extent(), ray_at, s)) {
         reordered += e - b;
+        struct Busy {
+            bool &flag;
+            explicit Busy(bool &f) : flag(f) { flag = true; }
+            ~Busy() { flag = false; }
+        } busy(s.busy);
         const uint32_t *perm = s.perm.data();
         const R *sorted = s.sorted.data();
-        return batch(e - b, [perm](size_t j) { return size_t(perm[j]); }, [sorted](size_t j) { return sorted[j]; });
+        return batch(e - b, [perm, b](size_t j) { return b + size_t(perm[j]); }, [sorted](size_t j) { return sorted[j]; });
     }
     return batch(e - b, [b](size_t j) { return b + j; }, [&ray_at, b](size_t j) { return ray_at(b + j); });
 }

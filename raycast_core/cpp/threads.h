@@ -1,6 +1,7 @@
 // threads.h - runs a batch of independent rays on several threads, chunk by chunk.
 //
-// parallel_for(n, threads, fn) splits [0, n) into contiguous chunks of kChunk items, and the
+// parallel_for(n, threads, fn[, chunk]) splits [0, n) into contiguous chunks of kChunk (or chunk)
+// items, and the
 // chunks into one contiguous part per worker. Each worker takes the next chunk of its own part
 // from that part's counter until it is used up, then the next chunks of the other parts (dynamic
 // scheduling: a worker that finishes early helps the others). Contiguous parts keep each core's
@@ -52,6 +53,7 @@ inline int resolve_threads(int threads) {
 
 // The number of workers parallel_for(n, threads, ...) will use (to size per-worker accumulators).
 inline int parallel_workers(size_t n, int threads, size_t chunk = kChunk) {
+    if (chunk == 0) chunk = kChunk;
     const size_t chunks = (n + chunk - 1) / chunk;
     return int(std::min<size_t>(size_t(resolve_threads(threads)), std::max<size_t>(chunks, 1)));
 }
@@ -216,6 +218,7 @@ class ThreadPool {
 // their per-worker accumulators: parallel_workers(n, threads, chunk)).
 template <typename Fn>
 inline int parallel_for(size_t n, int threads, Fn &&fn, size_t chunk = kChunk) {
+    if (chunk == 0) chunk = kChunk;
     const size_t chunks = (n + chunk - 1) / chunk;
     const int workers = parallel_workers(n, threads, chunk);
     // One part of the chunks per worker, in order: worker w starts on part w, then takes the next
