@@ -16,11 +16,13 @@ from raycast_core import Material, SceneBuilder
 from raycast_core.scene import VIS_ALL, VIS_CAMERA, VIS_REFLECTION, VIS_SHADOW, VIS_TRANSMISSION
 
 
-def build(kind):
+def build(kind, bands=40):
+    """A UV-sphere mesh of `bands` latitude bands (about 4 bands^2 triangles), alone ("mesh"),
+    split into two objects ("interleaved"), or with more objects ("mixed", "masked")."""
     b = SceneBuilder()
     b.add_material(Material())
     b.add_object("mesh")
-    v, f = uv_sphere(40)
+    v, f = uv_sphere(bands)
     b.add_mesh(v, f if kind != "interleaved" else f[0::2])
     if kind == "interleaved":
         # The same sphere split into two objects by face parity, the second hidden from shadow
@@ -89,24 +91,32 @@ def salt(o, d, t0, t1, seed=1):
     return o, d, t0, t1
 
 
-def both(tr, fn):
-    tr.packets = True
+def toggled(tr, flag, counter, fn):
+    """fn() with tr.<flag> on, then off (which must leave tr.<counter> at 0); both results and
+    the counter after the first call."""
+    setattr(tr, flag, True)
     a = fn()
-    n = tr.last_packet_rays
-    tr.packets = False
+    n = getattr(tr, counter)
+    setattr(tr, flag, False)
     b = fn()
-    assert tr.last_packet_rays == 0
-    tr.packets = True
+    assert getattr(tr, counter) == 0
+    setattr(tr, flag, True)
     return a, b, n
 
 
-def assert_same_hits(tr, o, d, t0, t1, mask=VIS_ALL):
+def both(tr, fn):
+    return toggled(tr, "packets", "last_packet_rays", fn)
+
+
+def assert_same_hits(tr, o, d, t0, t1, mask=VIS_ALL, flip=both):
+    """intersect (every field) and intersect_ids agree with flip's setting on and off; returns
+    flip's counter (the same for both calls)."""
     fields = ("t", "prim_id", "object_id", "material", "bary", "position", "position_error",
               "geom_normal", "shading_normal")
-    a, b, n_full = both(tr, lambda: tr.intersect(o, d, t0, t1, mask))
+    a, b, n_full = flip(tr, lambda: tr.intersect(o, d, t0, t1, mask))
     for f in fields:
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
-    (ta, pa), (tb, pb), n_ids = both(tr, lambda: tr.intersect_ids(o, d, t0, t1, mask))
+    (ta, pa), (tb, pb), n_ids = flip(tr, lambda: tr.intersect_ids(o, d, t0, t1, mask))
     np.testing.assert_array_equal(ta, tb)
     np.testing.assert_array_equal(pa, pb)
     np.testing.assert_array_equal(ta, a.t)

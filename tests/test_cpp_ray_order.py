@@ -11,10 +11,9 @@ import numpy as np
 import pytest
 
 from raycast_core import Material, RenderSettings, SceneBuilder
-from raycast_core.scene import VIS_ALL, VIS_SHADOW
 
 from core_helpers import uv_sphere
-from test_cpp_packets import build, camera, packets_possible, salt, secondary
+from test_cpp_packets import assert_same_hits, build, camera, packets_possible, salt, secondary, toggled
 
 # Latitude bands of the UV-sphere meshes here: 102k triangles, 6.8 MB of BVH and leaf data, more
 # than any L2 cache (ray_order.h order_pays: smaller scenes keep the caller's order).
@@ -22,22 +21,8 @@ BIG = 160
 
 
 def big(kind):
-    """test_cpp_packets.build(kind) with a finer main mesh; "mesh": that mesh alone; "mixed":
-    with a second mesh, analytic spheres and a floor plane; "masked": the second mesh hidden
-    from shadow rays."""
-    b = SceneBuilder()
-    b.add_material(Material())
-    b.add_object("mesh")
-    b.add_mesh(*uv_sphere(BIG))
-    if kind != "mesh":
-        b.add_object("cube-ish", visibility=(VIS_ALL & ~VIS_SHADOW) if kind == "masked" else VIS_ALL)
-        b.add_mesh(*uv_sphere(6, center=(1.6, 0.3, -0.4), r=0.5), object_id=1)
-        b.add_object("balls")
-        b.add_sphere((-1.5, 0.2, 0.3), 0.45, object_id=2)
-        b.add_sphere((0.2, -1.6, 0.9), 0.3, object_id=2)
-        b.add_object("floor")
-        b.add_plane((0, 0, -1.2), (0, 0, 1), object_id=3)
-    return b.build()
+    """test_cpp_packets.build(kind) with a mesh of BIG bands."""
+    return build(kind, bands=BIG)
 
 
 def cpp_tracer(scene, threads=2, two_level=False, **kw):
@@ -51,31 +36,17 @@ def cpp_tracer(scene, threads=2, two_level=False, **kw):
 
 def on_off(tr, fn):
     """fn() with reorder on, then off; the rays the first call reordered."""
-    tr.reorder = True
-    a = fn()
-    n = tr.last_reordered_rays
-    tr.reorder = False
-    b = fn()
-    assert tr.last_reordered_rays == 0
-    tr.reorder = True
-    return a, b, n
+    return toggled(tr, "reorder", "last_reordered_rays", fn)
 
 
 def assert_same(tr, o, d, t0, t1):
     """intersect, intersect_ids and occluded agree with reorder on and off; returns the rays
     reordered by each (they must be the same: the decision depends on the rays only)."""
-    fields = ("t", "prim_id", "object_id", "material", "bary", "position", "position_error",
-              "geom_normal", "shading_normal")
-    a, b, n_full = on_off(tr, lambda: tr.intersect(o, d, t0, t1))
-    for f in fields:
-        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
-    (ta, pa), (tb, pb), n_ids = on_off(tr, lambda: tr.intersect_ids(o, d, t0, t1))
-    np.testing.assert_array_equal(ta, tb)
-    np.testing.assert_array_equal(pa, pb)
+    n = assert_same_hits(tr, o, d, t0, t1, flip=on_off)
     oa, ob, n_occ = on_off(tr, lambda: tr.occluded(o, d, t0, t1))
     np.testing.assert_array_equal(oa, ob)
-    assert n_full == n_ids == n_occ
-    return n_full
+    assert n == n_occ
+    return n
 
 
 def pixel_orders(res):
