@@ -150,8 +150,9 @@ public:
         run_windows(r, [&](size_t count, auto idx, auto at) {
             return intersect_batch(*tracer_, 0, count, m, packets_, at,
                                    [&](size_t j, const Ray<Real> &, const HitRecord<Real> &rec) {
-                t[idx(j)] = rec.t;  // +inf on a miss
-                prim[idx(j)] = rec.prim;
+                const size_t i = idx(j);
+                t[i] = rec.t;  // +inf on a miss
+                prim[i] = rec.prim;
             });
         });
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}));

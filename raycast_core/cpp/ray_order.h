@@ -10,8 +10,8 @@
 //
 // Method: rows, then 4 rows in lockstep. The position along a row is the ray component (of the
 // direction, or of the origin over the extent) whose steps in the sampled packets go one way
-// (the row direction) most consistently, and of those the one that moves furthest; it changes a little from ray to ray along a row and jumps back at a row's
-// end, where a new row starts: a step against the row direction of more than kOrderBreak times
+// (the row direction) most consistently, and of those the one that moves furthest; it changes a
+// little from ray to ray along a row and jumps back at a row's end, where a new row starts: a step against the row direction of more than kOrderBreak times
 // the larger of cunit (the samples' median step of the position) and the shorter of its two
 // neighbouring steps (steps grow smoothly where a row crosses a curved surface at a grazing
 // angle); a non-finite step too. A jump forward (a hole in a row, a second object) stays inside
@@ -121,29 +121,35 @@ bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, 
         incoherent += !((hi[0] - lo[0] <= max_spread) & (hi[1] - lo[1] <= max_spread) & (hi[2] - lo[2] <= max_spread));
         if (2 * incoherent > Q) return false;  // random rays leave after Q / 2 + 1 packets
     }
-    float steps[Q * (K - 1)];
+    // steps[i]: the largest component difference of step i (NaN differences count as none);
+    // diff[k][i]: component k's (|NaN| stays NaN: an invalid ray, which only misses).
+    constexpr size_t S = Q * (K - 1);
+    float steps[S], diff[6][S];
     size_t n_steps = 0;
     float span_sum = 0, travel[6] = {0, 0, 0, 0, 0, 0}, signs[6] = {0, 0, 0, 0, 0, 0};
     for (size_t q = 0; q < Q; ++q) {
         const size_t first = firsts[q];
-        float lo[6], hi[6], x0[6], sign[6] = {0, 0, 0, 0, 0, 0};
-        auto prev = ray_at(first);
-        for (int k = 0; k < 6; ++k) lo[k] = hi[k] = x0[k] = order_component(prev, k, inv_extent);
-        for (size_t j = 1; j < K; ++j) {
+        float lo[6], hi[6], x0[6], sign[6] = {0, 0, 0, 0, 0, 0}, xp[6];
+        const auto r0 = ray_at(first);
+        for (int k = 0; k < 6; ++k) lo[k] = hi[k] = x0[k] = xp[k] = order_component(r0, k, inv_extent);
+        for (size_t j = 1; j < K; ++j, ++n_steps) {
             const auto r = ray_at(first + j);
+            float g = 0;
             for (int k = 0; k < 6; ++k) {
-                const float x = order_component(r, k, inv_extent), dx = x - order_component(prev, k, inv_extent);
+                const float x = order_component(r, k, inv_extent), dx = x - xp[k];
                 lo[k] = std::min(lo[k], x);
                 hi[k] = std::max(hi[k], x);
                 sign[k] += float(dx > 0) - float(dx < 0);
+                diff[k][n_steps] = std::fabs(dx);
+                g = std::max(g, std::fabs(dx));  // std::max(g, NaN) keeps g
+                xp[k] = x;
             }
-            steps[n_steps++] = order_step(prev, r, inv_extent);
-            prev = r;
+            steps[n_steps] = g;
         }
         float span = 0;
         for (int k = 0; k < 6; ++k) {
             span = std::max(span, hi[k] - lo[k]);
-            travel[k] += std::fabs(order_component(prev, k, inv_extent) - x0[k]);
+            travel[k] += std::fabs(xp[k] - x0[k]);
             signs[k] += sign[k];
         }
         span_sum += span;
@@ -159,6 +165,13 @@ bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, 
     for (int k = 0; k < 6; ++k)
         if (std::fabs(signs[k]) >= most - 2 && (axis < 0 || travel[k] > travel[axis])) axis = k;
     if (axis < 0 || !(std::fabs(signs[axis]) >= kOrderMonotonic * float(Q * (K - 1)))) return false;
+    // cunit: the position's median step in the samples (NaN dropped: nth_element needs an order).
+    float *dc = diff[axis];
+    const size_t n_dc = size_t(std::remove_if(dc, dc + S, [](float x) { return x != x; }) - dc);
+    if (n_dc == 0) return false;
+    std::nth_element(dc, dc + n_dc / 2, dc + n_dc);
+    const float cunit = dc[n_dc / 2];
+    if (!(cunit > 0) || !std::isfinite(cunit)) return false;
     // Pass over the window: each ray's position and the step to it from the ray before; then the
     // row starts (test 3): a step of more than kOrderBreak times the shorter of its neighbours
     // (and of cunit, the sampled packets' median step of the position). A NaN position (an
@@ -166,24 +179,6 @@ bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, 
     // values; its steps are breaks, so it is a row of its own.
     s.c.resize(m);
     s.step.resize(m + 1);
-    float cunit = 0;
-    {
-        float dc[Q * (K - 1)];
-        size_t n_dc = 0;
-        for (size_t q = 0; q < Q; ++q) {
-            const size_t first = firsts[q];
-            float x0 = order_component(ray_at(first), axis, inv_extent);
-            for (size_t j = 1; j < K; ++j) {
-                const float x1 = order_component(ray_at(first + j), axis, inv_extent), dx = std::fabs(x1 - x0);
-                if (dx == dx) dc[n_dc++] = dx;  // no NaN: nth_element needs an ordering
-                x0 = x1;
-            }
-        }
-        if (n_dc == 0) return false;
-        std::nth_element(dc, dc + n_dc / 2, dc + n_dc);
-        cunit = dc[n_dc / 2];
-    }
-    if (!(cunit > 0) || !std::isfinite(cunit)) return false;
     const float back = signs[axis] > 0 ? -1.0f : 1.0f;  // a step back: step * back > 0
     auto pos = [&](const R &r) {
         const float x = order_component(r, axis, inv_extent);

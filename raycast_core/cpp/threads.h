@@ -1,10 +1,9 @@
 // threads.h - runs a batch of independent rays on several threads, chunk by chunk.
 //
 // parallel_for(n, threads, fn[, chunk]) splits [0, n) into contiguous chunks of kChunk (or chunk)
-// items, and the
-// chunks into one contiguous part per worker. Each worker takes the next chunk of its own part
-// from that part's counter until it is used up, then the next chunks of the other parts (dynamic
-// scheduling: a worker that finishes early helps the others). Contiguous parts keep each core's
+// items, and the chunks into one contiguous part per worker. Each worker takes the next chunk of
+// its own part from that part's counter until it is used up, then the next chunks of the other
+// parts (dynamic scheduling: a worker that finishes early helps the others). Contiguous parts keep each core's
 // caches on its own region of a batch, as N processes each tracing 1/N of it do: with one shared
 // counter both cores worked on neighbouring chunks of the same rows, and so on the same BVH
 // nodes, one cached copy in each core's L2. Measured on 2 threads (in-process A/B, vs_embree

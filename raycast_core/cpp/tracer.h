@@ -196,9 +196,9 @@ public:
     // every k, bit for bit, and returns true; otherwise false, nothing written (per packet:
     // intersect_batch / occluded_batch, tracer_packet.h).
     bool intersect_packet(const Ray<Real> *rays, unsigned mask, HitRecord<Real> *out) const;
-    // Whether the packet path can apply at all (float32, watertight test, 8-wide BVHs: AVX2); if
+    // Whether the packet path can apply at all (float32, watertight test, 8-wide BVHs: AVX2).
     bool packets_apply() const;
-    float packet_extent() const;  // so, the root box's largest side (make_packet's extent), else 0
+    float packet_extent() const;  // where it does, the root box's largest side (make_packet's), else 0
     bool occluded_packet(const Ray<Real> *rays, unsigned mask, bool *out) const;
 
     // Whether a hit (rec.prim >= 0) is on a triangle (not an analytic sphere or plane).

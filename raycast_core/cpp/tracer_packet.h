@@ -130,10 +130,7 @@ bool Tracer<Real>::packet_setup(const Ray<Real> *rays, unsigned mask, Packet<K> 
     if constexpr (std::is_same_v<Real, float>) {
         (void)mask;
         if (!packets_apply()) return false;
-        const Bvh &top = two_level_ ? tlas_ : blases_[0]->bvh;
-        const BBoxF &root = top.nodes[0].box;
-        const float extent = std::max({root.hi[0] - root.lo[0], root.hi[1] - root.lo[1], root.hi[2] - root.lo[2]});
-        return make_packet(rays, extent, P);
+        return make_packet(rays, packet_extent(), P);
     }
 #endif
     (void)rays; (void)mask; (void)P;
