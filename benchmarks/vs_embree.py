@@ -167,27 +167,21 @@ def main(argv=None) -> int:
                 # ray (tracer.packets = False; bit-identical results, tests/test_cpp_packets.py).
                 if occl:
                     ours_hit = tracer.occluded(o, d, t0, t1)
-                    share = tracer.last_packet_rays / n
-                    reordered = tracer.last_reordered_rays / n
-                    tracer.packets = False
-                    assert np.array_equal(tracer.occluded(o, d, t0, t1), ours_hit)
-                    tracer.packets = True
-                    tracer.reorder = False
-                    assert np.array_equal(tracer.occluded(o, d, t0, t1), ours_hit)
-                    tracer.reorder = True
+                    again = lambda: tracer.occluded(o, d, t0, t1)  # noqa: E731
+                    expect = ours_hit
                 else:
                     full = tracer.intersect(o, d, t0, t1)
-                    share = tracer.last_packet_rays / n
-                    reordered = tracer.last_reordered_rays / n
                     ours_hit = full.prim_id >= 0
                     t_ids, p_ids = tracer.intersect_ids(o, d, t0, t1)
                     assert np.array_equal(p_ids, full.prim_id) and np.array_equal(t_ids, full.t)
-                    tracer.packets = False
-                    assert np.array_equal(tracer.intersect_ids(o, d, t0, t1)[1], p_ids)
-                    tracer.packets = True
-                    tracer.reorder = False
-                    assert np.array_equal(tracer.intersect_ids(o, d, t0, t1)[1], p_ids)
-                    tracer.reorder = True
+                    again = lambda: tracer.intersect_ids(o, d, t0, t1)[1]  # noqa: E731
+                    expect = p_ids
+                share = tracer.last_packet_rays / n
+                reordered = tracer.last_reordered_rays / n
+                for flag in ("packets", "reorder"):  # either off: the same results
+                    setattr(tracer, flag, False)
+                    assert np.array_equal(again(), expect), flag
+                    setattr(tracer, flag, True)
 
                 def ours(kind, packets, reorder=True):
                     def fn():

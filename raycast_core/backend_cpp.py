@@ -200,8 +200,8 @@ class CppTracer:
         image rows (scanline order, or the rows of an object's pixels) 4 rows at a time, so that a
         packet covers 4 x 4 pixels instead of 16 x 1 (cpp/ray_order.h; default on), on scenes
         whose BVH outgrows the L2 cache. Batches in another order (4 x 4 blocks already, random
-        rays) and small scenes keep it. Results are bit-identical
-        either way; ``last_reordered_rays`` says how many rays the last query reordered."""
+        rays) and small scenes keep it. Results are bit-identical either way;
+        ``last_reordered_rays`` says how many rays the last query reordered."""
         return bool(self._core.reorder)
 
     @reorder.setter

@@ -157,7 +157,7 @@ def test_no_reorder_where_it_does_not_pay_or_packets_do_not_apply():
     tr.intersect_ids(o[:8000], d[:8000], t0[:8000], t1[:8000])
     assert tr.last_reordered_rays == 0
     # A scene whose BVH fits the L2 cache.
-    small = cpp_tracer(build("mesh"))
+    small = cpp_tracer(build("mesh", bands=12))  # 528 triangles, about 40 KB: under any L2 cache
     assert not small.outgrows_l2
     assert assert_same(small, o, d, t0, t1) == 0
     for kw in ({"precision": "float64"}, {"triangle_test": "moller_trumbore"}):
