@@ -226,6 +226,8 @@ def test_rows_of_different_lengths_and_with_holes():
     dr, dc = packet_spans(keep[perm], res)
     square = np.mean((dr == 3) & (dc <= 4))
     dr0, dc0 = packet_spans(keep[np.arange(b, b + 8192)], res)
+    # 0.82 measured (deterministic input): packets at the ring's ragged edges and across its hole
+    # are not square; the caller's order gives none (asserted below).
     assert square > 0.75, square
     assert np.mean(dr0 == 3) == 0
 
@@ -261,4 +263,4 @@ def test_the_order_is_a_permutation_of_any_window():
         if perm is not None:
             given += 1
             assert np.array_equal(np.sort(perm), np.arange(b, e)), case
-    assert given > 50  # the cases do reach the reordering
+    assert given > 50  # the cases do reach the reordering (240 of 300 as written)
