@@ -10,6 +10,9 @@
 // differences of exact double products rounded once to float (4 lanes per __m256d), the sign and
 // det tests, t, the fast acceptance when every vertex is conservatively in front, and otherwise
 // the delta_t bound. So each lane's hit/miss, t and barycentrics are the scalar test's, bit for bit.
+// Before the exact edge functions, a float pre-filter (sign_conflicts8) drops the lanes whose
+// exact edge functions provably have opposite strict signs, i.e. lanes the sign test rejects
+// anyway (most lanes of a packet leaf: they miss the triangle); the result does not change.
 // Lanes whose vertices are NaN (sphere slots, padding) produce NaN t and never hit.
 #pragma once
 
@@ -49,6 +52,31 @@ RC_TARGET_AVX2 RC_ALWAYS_INLINE __m256 max_abs3(__m256 a, __m256 b, __m256 c) {
     return _mm256_max_ps(abs8(a), _mm256_max_ps(abs8(b), abs8(c)));
 }
 
+// Lanes whose exact edge functions certainly have a strict sign conflict (a miss), from float
+// products: e = fl(fl(p) - fl(q)) differs from the exact p - q by at most
+// u |fl(p) - fl(q)| + u (|p| + |q|) + 2 * 2^-150 (rounding, and underflow of each product)
+// <= 4.01 u M + 2^-149 with M = fl(mx my) >= |fl(p)|, |fl(q)| (mx, my: the largest |x|, |y| of the
+// three vertices; every product is an x times a y). err = max(2^-20 M, 2^-100) exceeds that bound
+// by more than 2^-126, so e < -err proves p - q <= -2^-126 (its rounding to float in edge8 stays
+// negative) and e > err proves it positive. Overflow gives err = inf (nothing decided); NaN
+// lanes may be rejected, and never hit in the full test either. (Rounding is monotone, so a
+// strict sign of e already implies that sign of p - q; the bound guarantees the magnitude, that
+// edge8 cannot round p - q to 0. Measured: 78-80 % of the packet leaf's calls end here.)
+RC_TARGET_AVX2 RC_ALWAYS_INLINE unsigned sign_conflicts8(__m256 ax, __m256 ay, __m256 bx, __m256 by, __m256 cx,
+                                                         __m256 cy) {
+    const __m256 f0 = _mm256_sub_ps(_mm256_mul_ps(bx, cy), _mm256_mul_ps(by, cx));
+    const __m256 f1 = _mm256_sub_ps(_mm256_mul_ps(cx, ay), _mm256_mul_ps(cy, ax));
+    const __m256 f2 = _mm256_sub_ps(_mm256_mul_ps(ax, by), _mm256_mul_ps(ay, bx));
+    const __m256 m = _mm256_mul_ps(max_abs3(ax, bx, cx), max_abs3(ay, by, cy));
+    const __m256 err = _mm256_max_ps(_mm256_mul_ps(m, _mm256_set1_ps(0x1p-20f)), _mm256_set1_ps(0x1p-100f));
+    const __m256 nerr = _mm256_xor_ps(err, _mm256_set1_ps(-0.0f));
+    const __m256 neg = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(f0, nerr, _CMP_LT_OQ), _mm256_cmp_ps(f1, nerr, _CMP_LT_OQ)),
+                                    _mm256_cmp_ps(f2, nerr, _CMP_LT_OQ));
+    const __m256 pos = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(f0, err, _CMP_GT_OQ), _mm256_cmp_ps(f1, err, _CMP_GT_OQ)),
+                                    _mm256_cmp_ps(f2, err, _CMP_GT_OQ));
+    return unsigned(_mm256_movemask_ps(_mm256_and_ps(neg, pos)));
+}
+
 // Lanes in `ok` are tested; returns the lanes that hit (h is set for them).
 RC_TARGET_AVX2 RC_ALWAYS_INLINE unsigned watertight8(const Watertight8Tri &v, const Watertight8Ray &r, unsigned ok,
                                                     Watertight8Hit &h) {
@@ -61,6 +89,9 @@ RC_TARGET_AVX2 RC_ALWAYS_INLINE unsigned watertight8(const Watertight8Tri &v, co
     const __m256 by = _mm256_add_ps(_mm256_sub_ps(v.y[1], r.oy), _mm256_mul_ps(r.Sy, bz));
     const __m256 cx = _mm256_add_ps(_mm256_sub_ps(v.x[2], r.ox), _mm256_mul_ps(r.Sx, cz));
     const __m256 cy = _mm256_add_ps(_mm256_sub_ps(v.y[2], r.oy), _mm256_mul_ps(r.Sy, cz));
+    // Most lanes miss with a sign conflict decided by float products alone.
+    ok &= ~sign_conflicts8(ax, ay, bx, by, cx, cy);
+    if (!ok) return 0;
     const __m256 e0 = edge8(bx, cy, by, cx), e1 = edge8(cx, ay, cy, ax), e2 = edge8(ax, by, ay, bx);
     const __m256 neg = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(e0, zero, _CMP_LT_OQ), _mm256_cmp_ps(e1, zero, _CMP_LT_OQ)),
                                     _mm256_cmp_ps(e2, zero, _CMP_LT_OQ));
