@@ -40,17 +40,24 @@
 //
 // Coherence (make_packet): the packet path only pays when the rays' frustum is narrow; the
 // spread limits below were tuned on the benchmark batches (benchmarks/vs_embree.py): primary and
-// point-light shadow rays of neighbouring pixels pass, random rays never do.
+// point-light shadow rays of neighbouring pixels pass, random rays never do. K is kPacket (16)
+// or kWidePacket (32): a batch first tries two neighbouring 16-ray packets as one 32-ray packet
+// (one traversal and one node test per 32 rays; measured +7-12 % at 100k triangles) and falls
+// back to the halves where the wide one is not coherent (tracer_packet.h).
 #pragma once
 
 #include <algorithm>
 
 #include "bvh.h"
+#include "watertight8.h"  // abs8
 
 namespace rc {
 
 // Rays per packet (two AVX registers of per-ray values).
 constexpr int kPacket = 16;
+// Wide packets (intersect_batch / occluded_batch): two kPacket packets traced as one where both
+// pass make_packet together.
+constexpr int kWidePacket = 32;
 // Largest spread of a direction component over a packet (unit directions), and of an origin
 // component relative to the root box's largest extent, for which the packet path is taken.
 constexpr float kPacketMaxDirSpread = 0.25f;
@@ -90,6 +97,31 @@ RC_TARGET_AVX2 inline float hmax8(__m256 v) {
     return _mm_cvtss_f32(_mm_max_ss(m, _mm_shuffle_ps(m, m, 1)));
 }
 
+// The 8 rays at r as 8 registers of one field each (o.x, o.y, o.z, d.x, d.y, d.z, tmin, tmax;
+// Ray<float> is those 8 floats): an 8 x 8 transpose.
+RC_TARGET_AVX2 RC_ALWAYS_INLINE void load_rays8(const Ray<float> *r, __m256 f[8]) {
+    static_assert(sizeof(Ray<float>) == 8 * sizeof(float), "Ray<float> is o, d, tmin, tmax");
+    const float *q = &r[0].o.x;
+    __m256 a[8], b[8];
+    for (int k = 0; k < 8; ++k) a[k] = _mm256_loadu_ps(q + 8 * k);
+    for (int k = 0; k < 8; k += 2) {
+        b[k] = _mm256_unpacklo_ps(a[k], a[k + 1]);
+        b[k + 1] = _mm256_unpackhi_ps(a[k], a[k + 1]);
+    }
+    for (int k = 0; k < 8; k += 4) {
+        a[k] = _mm256_shuffle_ps(b[k], b[k + 2], _MM_SHUFFLE(1, 0, 1, 0));
+        a[k + 1] = _mm256_shuffle_ps(b[k], b[k + 2], _MM_SHUFFLE(3, 2, 3, 2));
+        a[k + 2] = _mm256_shuffle_ps(b[k + 1], b[k + 3], _MM_SHUFFLE(1, 0, 1, 0));
+        a[k + 3] = _mm256_shuffle_ps(b[k + 1], b[k + 3], _MM_SHUFFLE(3, 2, 3, 2));
+    }
+    // Now a[k] (k < 4) holds field k of rays 0-3 in its low half and field k + 4 in its high
+    // half; a[k + 4] the same for rays 4-7.
+    for (int k = 0; k < 4; ++k) {
+        f[k] = _mm256_permute2f128_ps(a[k], a[k + 4], 0x20);
+        f[k + 4] = _mm256_permute2f128_ps(a[k], a[k + 4], 0x31);
+    }
+}
+
 // Fills p from K rays (limit = each ray's tmax), 8 rays per AVX register: 1 / d is the same
 // correctly rounded division as RayPre's, and the shear values Sx = -d[kx] / d[kz],
 // Sy = -d[ky] / d[kz], Sz = 1 / d[kz] are WatertightRay's (triangle.h), computed only when every
@@ -98,29 +130,35 @@ RC_TARGET_AVX2 inline float hmax8(__m256 v) {
 // spread is too large (signs may differ: p.mixed). extent: the largest side of the BVH root box.
 template <int K>
 RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Packet<K> &p) {
-    // Incoherent rays fail here, before the copies and divisions below: a direction spread over
-    // the largest limit either origin case allows (NaN directions pass on to the full checks).
-    // The spread is kept for the check against the limit of this packet's origin case below
-    // (by then every direction is known finite, so it is the exact max - min).
+    alignas(32) float d[3][K];
+    __m256 dlo[3], dhi[3];
+    // Dominant axis per lane, as WatertightRay's max_component_index(|d|): bits of lanes whose
+    // axis is 0 / 1 (2 otherwise). With NaN the packet fails the checks below anyway.
+    unsigned axis0 = 0, axis1 = 0;
+    for (int j = 0; j < K; j += 8) {
+        __m256 f[8];
+        load_rays8(rays + j, f);
+        for (int i = 0; i < 3; ++i) {
+            _mm256_store_ps(p.o[i] + j, f[i]);
+            _mm256_store_ps(d[i] + j, f[3 + i]);
+            dlo[i] = j ? _mm256_min_ps(dlo[i], f[3 + i]) : f[3 + i];
+            dhi[i] = j ? _mm256_max_ps(dhi[i], f[3 + i]) : f[3 + i];
+        }
+        _mm256_store_ps(p.tmin + j, f[6]);
+        _mm256_store_ps(p.limit + j, f[7]);
+        const __m256 ax = abs8(f[3]), ay = abs8(f[4]), az = abs8(f[5]);
+        const __m256 xy = _mm256_cmp_ps(ax, ay, _CMP_GT_OQ);
+        axis0 |= unsigned(_mm256_movemask_ps(_mm256_and_ps(xy, _mm256_cmp_ps(ax, az, _CMP_GT_OQ)))) << j;
+        axis1 |= unsigned(_mm256_movemask_ps(_mm256_andnot_ps(xy, _mm256_cmp_ps(ay, az, _CMP_GT_OQ)))) << j;
+    }
+    // Incoherent rays fail here, before the divisions below: a direction spread over the largest
+    // limit either origin case allows (the exact max - min once the directions are known finite;
+    // NaN directions fail the full checks below). Kept for the limit of this packet's origin case.
     constexpr float max_spread = std::max(kPacketMaxDirSpread, kPacketMaxDirSpreadPointOrigin);
     float dir_spread[3];
     for (int i = 0; i < 3; ++i) {
-        float lo = rays[0].d[i], hi = lo;
-        for (int k = 1; k < K; ++k) {
-            lo = std::min(lo, rays[k].d[i]);
-            hi = std::max(hi, rays[k].d[i]);
-        }
-        dir_spread[i] = hi - lo;
+        dir_spread[i] = hmax8(dhi[i]) - hmin8(dlo[i]);
         if (dir_spread[i] > max_spread) return false;
-    }
-    alignas(32) float d[3][K];
-    for (int k = 0; k < K; ++k) {
-        for (int i = 0; i < 3; ++i) {
-            p.o[i][k] = rays[k].o[i];
-            d[i][k] = rays[k].d[i];
-        }
-        p.tmin[k] = rays[k].tmin;
-        p.limit[k] = rays[k].tmax;
     }
     const __m256 one = _mm256_set1_ps(1.0f), zero = _mm256_setzero_ps();
     // x - x == 0 exactly when x is finite.
@@ -174,11 +212,9 @@ RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Pac
         p.mixed_bound[i] = p.mixed[i] && p.tmin_lo >= 0 && p.ipos[i] >= 1 && p.ineg[i] <= -1;
     }
     p.active = K == 32 ? 0xFFFFFFFFu : (1u << K) - 1u;
-    // Dominant axis per ray, as WatertightRay: max_component_index(|d|).
-    const Vec3<float> d0 = vabs(rays[0].d);
-    p.kz = max_component_index(d0);
-    p.shared_axes = true;
-    for (int k = 1; k < K && p.shared_axes; ++k) p.shared_axes = max_component_index(vabs(rays[k].d)) == p.kz;
+    constexpr unsigned all = K == 32 ? 0xFFFFFFFFu : (1u << K) - 1u;
+    p.kz = axis0 == all ? 0 : axis1 == all ? 1 : 2;
+    p.shared_axes = axis0 == all || axis1 == all || (axis0 | axis1) == 0;
     if (p.shared_axes) {
         p.kx = p.kz + 1 == 3 ? 0 : p.kz + 1;
         p.ky = p.kx + 1 == 3 ? 0 : p.kx + 1;

@@ -292,10 +292,10 @@ uint32_t Tracer<Real>::packet_scene(Packet<K> &P, const RayPre<Real> *pre, const
 }
 
 template <typename Real>
+template <int K>
 bool Tracer<Real>::intersect_packet(const Ray<Real> *rays, unsigned mask, HitRecord<Real> *out) const {
 #if RC_BVH_AVX2
     if constexpr (std::is_same_v<Real, float>) {
-        constexpr int K = kPacket;
         Packet<K> P;
         if (!packet_setup(rays, mask, P)) return false;
         RayPre<float> pre[K];
@@ -323,10 +323,10 @@ bool Tracer<Real>::intersect_packet(const Ray<Real> *rays, unsigned mask, HitRec
 }
 
 template <typename Real>
+template <int K>
 bool Tracer<Real>::occluded_packet(const Ray<Real> *rays, unsigned mask, bool *out) const {
 #if RC_BVH_AVX2
     if constexpr (std::is_same_v<Real, float>) {
-        constexpr int K = kPacket;
         Packet<K> P;
         if (!packet_setup(rays, mask, P)) return false;
         // Planes first, as any_impl does; rays they occlude leave the packet.
@@ -348,19 +348,32 @@ bool Tracer<Real>::occluded_packet(const Ray<Real> *rays, unsigned mask, bool *o
 }
 
 // Closest hits of rays [b, e): ray_at(i) -> Ray<Real>; f(i, ray, rec) for every ray, in index
-// order. With packets, whole packets of kPacket consecutive rays try intersect_packet first.
-// Returns the number of rays traced in packets (a statistic; the records do not depend on it).
+// order. With packets, kWidePacket consecutive rays try one wide packet first, then each
+// kPacket half its own packet, then ray by ray. Returns the number of rays traced in packets (a
+// statistic; the records do not depend on it).
 template <typename Real, typename RayAt, typename F>
 size_t intersect_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask, bool packets, RayAt &&ray_at, F &&f) {
-    Ray<Real> rays[kPacket];
-    HitRecord<Real> recs[kPacket];
+    constexpr size_t W = size_t(kWidePacket), K = size_t(kPacket);
+    Ray<Real> rays[W];
+    HitRecord<Real> recs[W];
     size_t i = b, in_packets = 0;
-    for (; packets && i + kPacket <= e; i += kPacket) {
-        for (int k = 0; k < kPacket; ++k) rays[k] = ray_at(i + size_t(k));
-        if (tr.intersect_packet(rays, mask, recs)) in_packets += kPacket;
-        else
-            for (int k = 0; k < kPacket; ++k) recs[k] = tr.intersect(rays[k], mask);
-        for (int k = 0; k < kPacket; ++k) f(i + size_t(k), rays[k], recs[k]);
+    auto halves = [&](size_t n) {
+        for (size_t h = 0; h < n; h += K) {
+            if (tr.template intersect_packet<kPacket>(rays + h, mask, recs + h)) in_packets += K;
+            else
+                for (size_t k = h; k < h + K; ++k) recs[k] = tr.intersect(rays[k], mask);
+        }
+    };
+    for (; packets && i + W <= e; i += W) {
+        for (size_t k = 0; k < W; ++k) rays[k] = ray_at(i + k);
+        if (tr.template intersect_packet<kWidePacket>(rays, mask, recs)) in_packets += W;
+        else halves(W);
+        for (size_t k = 0; k < W; ++k) f(i + k, rays[k], recs[k]);
+    }
+    for (; packets && i + K <= e; i += K) {
+        for (size_t k = 0; k < K; ++k) rays[k] = ray_at(i + k);
+        halves(K);
+        for (size_t k = 0; k < K; ++k) f(i + k, rays[k], recs[k]);
     }
     for (; i < e; ++i) {
         const Ray<Real> ray = ray_at(i);
@@ -369,16 +382,28 @@ size_t intersect_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask
     return in_packets;
 }
 
-// Occlusion of rays [b, e) into out[i], packets where they apply; returns the rays traced in packets.
+// Occlusion of rays [b, e) into out[i], packets where they apply (as intersect_batch); returns
+// the rays traced in packets.
 template <typename Real, typename RayAt>
 size_t occluded_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask, bool packets, RayAt &&ray_at, bool *out) {
-    Ray<Real> rays[kPacket];
+    constexpr size_t W = size_t(kWidePacket), K = size_t(kPacket);
+    Ray<Real> rays[W];
     size_t i = b, in_packets = 0;
-    for (; packets && i + kPacket <= e; i += kPacket) {
-        for (int k = 0; k < kPacket; ++k) rays[k] = ray_at(i + size_t(k));
-        if (tr.occluded_packet(rays, mask, out + i)) in_packets += kPacket;
-        else
-            for (int k = 0; k < kPacket; ++k) out[i + size_t(k)] = tr.occluded(rays[k], mask);
+    auto halves = [&](size_t n) {
+        for (size_t h = 0; h < n; h += K) {
+            if (tr.template occluded_packet<kPacket>(rays + h, mask, out + i + h)) in_packets += K;
+            else
+                for (size_t k = h; k < h + K; ++k) out[i + k] = tr.occluded(rays[k], mask);
+        }
+    };
+    for (; packets && i + W <= e; i += W) {
+        for (size_t k = 0; k < W; ++k) rays[k] = ray_at(i + k);
+        if (tr.template occluded_packet<kWidePacket>(rays, mask, out + i)) in_packets += W;
+        else halves(W);
+    }
+    for (; packets && i + K <= e; i += K) {
+        for (size_t k = 0; k < K; ++k) rays[k] = ray_at(i + k);
+        halves(K);
     }
     for (; i < e; ++i) out[i] = tr.occluded(ray_at(i), mask);
     return in_packets;

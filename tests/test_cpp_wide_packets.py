@@ -1,0 +1,158 @@
+"""Wide packets and the watertight sign pre-filter (cpp/tracer_packet.h, cpp/watertight8.h).
+
+intersect_batch / occluded_batch first try 32 consecutive rays as one packet (kWidePacket), then
+each 16-ray half as its own packet, then ray by ray; the tail of a batch goes through 16-ray
+packets and single rays. The packet leaf's 8-lane triangle test drops, before its exact edge
+functions, the lanes whose float-computed edge functions already prove a sign conflict
+(sign_conflicts8, with a rounding bound). Both must leave every result bit for bit as the
+ray-by-ray path gives it (`tracer.packets = False`: the 4-triangle SSE test, which has no
+pre-filter, so it is an independent oracle here). Exact equality, no tolerance.
+"""
+import numpy as np
+import pytest
+
+from core_helpers import tracer, uv_sphere
+from raycast_core import Material, SceneBuilder
+from test_cpp_packets import assert_same_hits, both, packets_possible
+
+
+def sphere_tracer():
+    b = SceneBuilder()
+    b.add_material(Material())
+    b.add_object("mesh")
+    v, f = uv_sphere(40)
+    b.add_mesh(v, f)
+    tr = tracer(b.build(), precision="float32", threads=1)
+    tr.reorder = False   # the caller's order: packets are exactly consecutive runs of the batch
+    return tr
+
+
+def cone(n, rng, axis=(0.0, 1.0, 0.0), spread=0.01, origin=(0.1, -3.5, 0.2)):
+    """n rays from one point in a narrow cone towards the unit sphere (one coherent packet)."""
+    d = np.asarray(axis) + rng.uniform(-spread, spread, (n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return np.tile(origin, (n, 1)), d
+
+
+def random_rays(n, rng):
+    o = rng.uniform(-1.5, 1.5, (n, 3))
+    d = rng.normal(size=(n, 3))
+    return o, d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("n", [15, 16, 31, 32, 33, 47, 48, 63, 64, 65, 96, 113])
+def test_batch_lengths_around_the_wide_packet(n):
+    """Coherent batches of every length near the packet sizes: the rays in packets are the
+    32-packets, then one 16-packet in the tail, the rest ray by ray."""
+    tr = sphere_tracer()
+    o, d = cone(n, np.random.default_rng(n))
+    t0, t1 = np.zeros(n), np.full(n, np.inf)
+    in_packets = assert_same_hits(tr, o, d, t0, t1)
+    a, c, n_occ = both(tr, lambda: tr.occluded(o, d, t0, np.full(n, 5.0)))
+    np.testing.assert_array_equal(a, c)
+    assert tr.intersect(o, d, t0, t1).prim_id.min() >= 0   # the cone lies on the sphere
+    if packets_possible(tr):
+        expect = 32 * (n // 32) + 16 * ((n % 32) // 16)
+        assert in_packets == expect and n_occ == expect
+
+
+@pytest.mark.parametrize("incoherent", [(0,), (1,), (0, 1), (2,), (3,), (1, 2)])
+def test_wide_packet_falls_back_to_its_halves(incoherent):
+    """64 rays as four 16-ray groups, the listed groups random: a wide packet holding a random
+    group is rejected, its coherent half still runs as a 16-ray packet, and every record and
+    occlusion answer lands at its own index."""
+    rng = np.random.default_rng(sum(incoherent) + 10 * len(incoherent))
+    groups = [random_rays(16, rng) if g in incoherent else cone(16, rng, spread=0.02) for g in range(4)]
+    o = np.concatenate([g[0] for g in groups])
+    d = np.concatenate([g[1] for g in groups])
+    t0, t1 = np.zeros(64), np.full(64, np.inf)
+    tr = sphere_tracer()
+    in_packets = assert_same_hits(tr, o, d, t0, t1)
+    a, c, n_occ = both(tr, lambda: tr.occluded(o, d, t0, np.full(64, 8.0)))
+    np.testing.assert_array_equal(a, c)
+    if packets_possible(tr):
+        assert in_packets == n_occ == 16 * (4 - len(incoherent))
+
+
+def jittered_grid(n, rng, scale, shift):
+    """An (n+1)^2-vertex grid over [-1, 1]^2 with jittered vertices and heights, scaled and
+    shifted; two triangles per cell. Returns (vertices, faces, interior edges as vertex pairs)."""
+    g = np.linspace(-1.0, 1.0, n + 1)
+    gx, gy = np.meshgrid(g, g)
+    v = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], 1)
+    v[:, :2] += rng.uniform(-0.3, 0.3, (len(v), 2)) * (2.0 / n)
+    v[:, 2] = rng.uniform(-0.05, 0.05, len(v))
+    q = (np.arange(n)[:, None] * (n + 1) + np.arange(n)[None, :]).ravel()
+    faces = np.concatenate([np.stack([q, q + 1, q + n + 2], 1), np.stack([q, q + n + 2, q + n + 1], 1)])
+    # Interior edges: each cell's diagonal, and its lower and left sides away from the border.
+    i, j = np.divmod(np.arange(n * n), n)
+    edges = [np.stack([q, q + n + 2], 1), np.stack([q, q + 1], 1)[i > 0], np.stack([q, q + n + 1], 1)[j > 0]]
+    return v * scale + shift, faces, np.concatenate(edges)
+
+
+@pytest.mark.parametrize("scale,shift", [(1.0, 0.0), (1.0, 300.0), (1e-11, 0.0), (1e-18, 0.0), (1e-22, 0.0),
+                                         (1e11, 0.0), (1e14, 0.0)])
+def test_rays_through_edges_and_vertices(scale, shift):
+    """Rays aimed at points on the interior edges and at the interior vertices of a jittered grid,
+    from a camera above it and from close up: their edge functions are near zero, where a filter
+    that mixed up an edge or a sign would drop a lane the exact test accepts (measured: negating
+    one edge, or counting a zero as negative, fails this test; a zero error bound does not, as
+    rounding is monotone: the bound only matters where p - q would underflow in edge8).
+    Scales: 1e-11 (products ~1e-22, near the filter's absolute floor 2^-100), 1e-18 and 1e-22
+    (products in or below the subnormal range: the floor decides nothing), 1e11 and 1e14 (near
+    the largest coordinate the core accepts in float32, ~1.1e15). Watertight: no ray aimed at an
+    interior point may miss the mesh, from 1e-11 to 1e11. Beyond, the float32 test itself cannot
+    resolve the mesh (its scaled distance is a product of three coordinates: ~1e-54 underflows at
+    1e-18, ~1e42 overflows at 1e14; every ray misses, on both paths alike: float64 is the setting
+    for such scenes), so there only equality is asserted."""
+    rng = np.random.default_rng(abs(int(np.log10(scale))) + int(shift))
+    n = 12
+    v, f, edges = jittered_grid(n, rng, scale, shift)
+    b = SceneBuilder()
+    b.add_material(Material())
+    b.add_object("grid")
+    b.add_mesh(v, f)
+    tr = tracer(b.build(), precision="float32", threads=1)
+    tr.reorder = False
+    # The scene is stored in float32: aim at points of the float32 vertices' edges.
+    v32 = v.astype(np.float32).astype(np.float64)
+    s = rng.uniform(0.05, 0.95, (len(edges), 3))
+    targets = [v32[edges[:, 0]] + s[:, k:k + 1] * (v32[edges[:, 1]] - v32[edges[:, 0]]) for k in range(3)]
+    interior = np.arange(len(v)).reshape(n + 1, n + 1)[1:-1, 1:-1].ravel()
+    targets = np.concatenate(targets + [v32[interior]])
+    # In 16 tiles of the grid, one after the other (coherent runs of rays: packets).
+    uv = np.floor((targets[:, :2] - shift) / scale * 2).clip(-2, 1)
+    targets = targets[np.lexsort((uv[:, 0], uv[:, 1]))]
+    eye = np.array([0.13, -0.21, 2.9]) * scale + shift
+    o = np.tile(eye, (len(targets), 1))
+    # Close-ups (a ray from afar can be aimed at an edge only to its direction's rounding, ~1e-7
+    # of its length: too coarse to bring its edge functions down to their rounding error): 32
+    # rays from a point 0.1 above each edge to points along its middle tenth, and 32 rays from
+    # points 0.1 above each interior vertex to the vertex. One wide packet each.
+    h = 0.1 * scale
+    a, c = v32[edges[:, 0]], v32[edges[:, 1]]
+    mid = 0.5 * (a + c)
+    eyes = mid + h * np.array([0.0, 0.0, 1.0]) + 0.2 * h * rng.uniform(-1, 1, (len(edges), 1)) * (c - a) / scale
+    along = mid[:, None, :] + rng.uniform(-0.05, 0.05, (len(edges), 32, 1)) * (c - a)[:, None, :]
+    o_v = v32[interior][:, None, :] + h * np.concatenate([rng.uniform(-0.05, 0.05, (len(interior), 32, 2)),
+                                                          np.ones((len(interior), 32, 1))], 2)
+    o = np.concatenate([o, np.repeat(eyes, 32, 0), o_v.reshape(-1, 3)])
+    targets = np.concatenate([targets, along.reshape(-1, 3), np.repeat(v32[interior], 32, 0)])
+    d = targets - o
+    dist = np.linalg.norm(d, axis=1)
+    d /= dist[:, None]
+    t0, t1 = np.zeros(len(o)), np.full(len(o), np.inf)
+    in_packets = assert_same_hits(tr, o, d, t0, t1)
+    h = tr.intersect(o, d, t0, t1)
+    resolvable = 1e-11 <= scale <= 1e11
+    if resolvable:
+        assert (h.prim_id >= 0).all(), f"{np.count_nonzero(h.prim_id < 0)} rays leaked through the mesh"
+    # Shadow rays ending just beyond the target (occluded) and well before it (not occluded).
+    for frac, expect in ((1.05, True), (0.9, False)):
+        a, c, _ = both(tr, lambda: tr.occluded(o, d, t0, dist * frac))
+        np.testing.assert_array_equal(a, c)
+        if resolvable:
+            assert (a == expect).all()
+    if packets_possible(tr):
+        assert in_packets > 0.5 * len(o)
+
