@@ -247,7 +247,7 @@ def main(argv=None) -> int:
           "to `intersect`'s) or `occluded`, vs Embree's `run()` (primID, or 0/-1 for occlusion): the "
           "same output. **full**: ours `intersect` (t, ids, barycentrics, position with error bound, "
           "geometric and shading normals, object, material) vs Embree `run(output=1)` (tfar, u, v, "
-          "unnormalised Ng, primID, geomID). Ours runs coherent packets of 16 rays where they apply "
+          "unnormalised Ng, primID, geomID). Ours runs coherent packets of 32 or 16 rays where they apply "
           "(`packets`: share of rays; cpp/frustum.h) and ray by ray elsewhere; 'ray by ray' is the "
           "same call with `tracer.packets = False`. Rays given in image rows are traced 4 rows at a "
           "time (`reordered`: share of rays; cpp/ray_order.h); 'caller's order' is the same call with "
