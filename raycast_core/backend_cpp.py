@@ -215,6 +215,12 @@ class CppTracer:
         return int(self._core.last_reordered_rays)
 
     @property
+    def last_wide_packet_rays(self) -> int:
+        """Of the rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` call traced in
+        packets, those traced in 32-ray packets (the rest went in 16-ray packets)."""
+        return int(self._core.last_wide_packet_rays)
+
+    @property
     def last_packet_rays(self) -> int:
         """How many rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` / ``shade`` /
         ``render_tile`` call traced in packets (0 where the packet path does not apply: float64,

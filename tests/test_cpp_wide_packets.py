@@ -40,6 +40,15 @@ def random_rays(n, rng):
     return o, d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
+def varied_tmax(tr, o, d, t0):
+    """Per-ray tmax that alternates between beyond and before each ray's hit (5.0 for a miss), so
+    that occlusion answers differ from ray to ray: an answer written to the wrong index fails."""
+    t_hit = tr.intersect_ids(o, d, t0, np.full(len(o), np.inf))[0]
+    frac = np.where(np.arange(len(o)) % 3 == 1, 0.9, 1.05)
+    tmax = np.where(np.isfinite(t_hit), t_hit * frac, 5.0)
+    return tmax, np.isfinite(t_hit) & (frac > 1)
+
+
 @pytest.mark.parametrize("n", [15, 16, 31, 32, 33, 47, 48, 63, 64, 65, 96, 113])
 def test_batch_lengths_around_the_wide_packet(n):
     """Coherent batches of every length near the packet sizes: the rays in packets are the
@@ -48,12 +57,18 @@ def test_batch_lengths_around_the_wide_packet(n):
     o, d = cone(n, np.random.default_rng(n))
     t0, t1 = np.zeros(n), np.full(n, np.inf)
     in_packets = assert_same_hits(tr, o, d, t0, t1)
-    a, c, n_occ = both(tr, lambda: tr.occluded(o, d, t0, np.full(n, 5.0)))
-    np.testing.assert_array_equal(a, c)
     assert tr.intersect(o, d, t0, t1).prim_id.min() >= 0   # the cone lies on the sphere
+    tmax, expect_occluded = varied_tmax(tr, o, d, t0)
+    a, c, n_occ = both(tr, lambda: tr.occluded(o, d, t0, tmax))
+    np.testing.assert_array_equal(a, c)
+    np.testing.assert_array_equal(a, expect_occluded)
     if packets_possible(tr):
         expect = 32 * (n // 32) + 16 * ((n % 32) // 16)
         assert in_packets == expect and n_occ == expect
+        tr.occluded(o, d, t0, tmax)
+        assert tr.last_wide_packet_rays == 32 * (n // 32)
+        tr.intersect_ids(o, d, t0, t1)
+        assert tr.last_wide_packet_rays == 32 * (n // 32)
 
 
 @pytest.mark.parametrize("incoherent", [(0,), (1,), (0, 1), (2,), (3,), (1, 2)])
@@ -68,10 +83,27 @@ def test_wide_packet_falls_back_to_its_halves(incoherent):
     t0, t1 = np.zeros(64), np.full(64, np.inf)
     tr = sphere_tracer()
     in_packets = assert_same_hits(tr, o, d, t0, t1)
-    a, c, n_occ = both(tr, lambda: tr.occluded(o, d, t0, np.full(64, 8.0)))
+    tmax, expect_occluded = varied_tmax(tr, o, d, t0)
+    a, c, n_occ = both(tr, lambda: tr.occluded(o, d, t0, tmax))
     np.testing.assert_array_equal(a, c)
+    np.testing.assert_array_equal(a, expect_occluded)
     if packets_possible(tr):
         assert in_packets == n_occ == 16 * (4 - len(incoherent))
+        # Wide packets: groups (0, 1) and (2, 3), each only where both its halves are coherent.
+        wide = 32 * sum(1 for pair in ((0, 1), (2, 3)) if not set(pair) & set(incoherent))
+        tr.intersect(o, d, t0, t1)
+        assert tr.last_wide_packet_rays == wide
+        tr.occluded(o, d, t0, tmax)
+        assert tr.last_wide_packet_rays == wide
+
+
+# The grid's scales (test_rays_through_edges_and_vertices), measured with this test's rays: from
+# EXACT up to WATERTIGHT[1] the two paths agree bit for bit; within WATERTIGHT no ray leaks.
+EXACT = 1e-11
+WATERTIGHT = (1e-13, 1e11)
+# Share of those rays traced in wide packets where packets apply (measured 0.993: the padded far-
+# camera runs and every close-up group).
+WIDE_SHARE = 0.9
 
 
 def jittered_grid(n, rng, scale, shift):
@@ -90,7 +122,8 @@ def jittered_grid(n, rng, scale, shift):
     return v * scale + shift, faces, np.concatenate(edges)
 
 
-@pytest.mark.parametrize("scale,shift", [(1.0, 0.0), (1.0, 300.0), (1e-11, 0.0), (1e-18, 0.0), (1e-22, 0.0),
+@pytest.mark.parametrize("scale,shift", [(1.0, 0.0), (1.0, 300.0), (1e-11, 0.0), (1e-12, 0.0), (1e-13, 0.0),
+                                         (1e-18, 0.0), (1e-22, 0.0),
                                          (1e11, 0.0), (1e14, 0.0)])
 def test_rays_through_edges_and_vertices(scale, shift):
     """Rays aimed at points on the interior edges and at the interior vertices of a jittered grid,
@@ -98,13 +131,21 @@ def test_rays_through_edges_and_vertices(scale, shift):
     that mixed up an edge or a sign would drop a lane the exact test accepts (measured: negating
     one edge, or counting a zero as negative, fails this test; a zero error bound does not, as
     rounding is monotone: the bound only matters where p - q would underflow in edge8).
-    Scales: 1e-11 (products ~1e-22, near the filter's absolute floor 2^-100), 1e-18 and 1e-22
-    (products in or below the subnormal range: the floor decides nothing), 1e11 and 1e14 (near
-    the largest coordinate the core accepts in float32, ~1.1e15). Watertight: no ray aimed at an
-    interior point may miss the mesh, from 1e-11 to 1e11. Beyond, the float32 test itself cannot
-    resolve the mesh (its scaled distance is a product of three coordinates: ~1e-54 underflows at
-    1e-18, ~1e42 overflows at 1e14; every ray misses, on both paths alike: float64 is the setting
-    for such scenes), so there only equality is asserted."""
+
+    Scales (coordinates ~scale, edge-function products ~scale^2, the distance's numerator ~scale^3):
+    - 1 (and shifted to 300) to 1e-11 and 1e11: results bit for bit equal, no ray leaks.
+    - 1e-12, 1e-13: the filter's absolute floor 2^-100 governs (2^-20 M < 2^-100 for products
+      under 2^-80 ~ 8e-25), and the distance's numerator is near or below float32's subnormal
+      limit (1.2e-38), so distances lose bits: equally distant triangles at a shared edge tie,
+      and which one a ray reports depends on the order of the leaves it visits, which packets and
+      single rays do not share (measured: 1 ray of 18,304 differs, in prim_id, and in t by at most
+      9e-7 relative at 3e-13). Asserted: the same hit/miss and occlusion answers on both paths,
+      t to a relative 1e-5, no leak.
+    - 1e-18, 1e-22 (numerator underflows to 0) and 1e14 (~1e42 overflows): the float32 test cannot
+      resolve the mesh at all (measured: leaks from 1e-14, every ray misses from 1e-15); float64
+      is the setting for such scenes. Asserted: both paths agree, and every ray misses (the
+      limit as documented; change this if the float32 test is made to resolve them).
+    The core rejects coordinates over ~1.1e15 in float32."""
     rng = np.random.default_rng(abs(int(np.log10(scale))) + int(shift))
     n = 12
     v, f, edges = jittered_grid(n, rng, scale, shift)
@@ -123,6 +164,8 @@ def test_rays_through_edges_and_vertices(scale, shift):
     # In 16 tiles of the grid, one after the other (coherent runs of rays: packets).
     uv = np.floor((targets[:, :2] - shift) / scale * 2).clip(-2, 1)
     targets = targets[np.lexsort((uv[:, 0], uv[:, 1]))]
+    # Padded to whole wide packets, so that each close-up group below is one wide packet.
+    targets = np.concatenate([targets, targets[:(-len(targets)) % 32]])
     eye = np.array([0.13, -0.21, 2.9]) * scale + shift
     o = np.tile(eye, (len(targets), 1))
     # Close-ups (a ray from afar can be aimed at an edge only to its direction's rounding, ~1e-7
@@ -142,17 +185,24 @@ def test_rays_through_edges_and_vertices(scale, shift):
     dist = np.linalg.norm(d, axis=1)
     d /= dist[:, None]
     t0, t1 = np.zeros(len(o)), np.full(len(o), np.inf)
-    in_packets = assert_same_hits(tr, o, d, t0, t1)
+    watertight = WATERTIGHT[0] <= scale <= WATERTIGHT[1]
+    if scale >= EXACT or not watertight:
+        in_packets = assert_same_hits(tr, o, d, t0, t1)
+    else:
+        a, c, in_packets = both(tr, lambda: tr.intersect(o, d, t0, t1))
+        np.testing.assert_array_equal(a.prim_id >= 0, c.prim_id >= 0)
+        np.testing.assert_allclose(a.t, c.t, rtol=1e-5)
     h = tr.intersect(o, d, t0, t1)
-    resolvable = 1e-11 <= scale <= 1e11
-    if resolvable:
+    if watertight:
         assert (h.prim_id >= 0).all(), f"{np.count_nonzero(h.prim_id < 0)} rays leaked through the mesh"
-    # Shadow rays ending just beyond the target (occluded) and well before it (not occluded).
-    for frac, expect in ((1.05, True), (0.9, False)):
-        a, c, _ = both(tr, lambda: tr.occluded(o, d, t0, dist * frac))
-        np.testing.assert_array_equal(a, c)
-        if resolvable:
-            assert (a == expect).all()
+    else:
+        assert (h.prim_id < 0).all()
+    # Shadow rays ending just beyond the target (occluded) or well before it (not), alternating.
+    frac = np.where(np.arange(len(o)) % 3 == 1, 0.9, 1.05)
+    a, c, _ = both(tr, lambda: tr.occluded(o, d, t0, dist * frac))
+    np.testing.assert_array_equal(a, c)
+    np.testing.assert_array_equal(a, (frac > 1) & watertight)
     if packets_possible(tr):
         assert in_packets > 0.5 * len(o)
-
+        tr.intersect_ids(o, d, t0, t1)
+        assert tr.last_wide_packet_rays >= WIDE_SHARE * len(o)

@@ -25,6 +25,8 @@
 //                                          results identical either way);
 //   .last_packet_rays (int): rays the last of those calls traced in packets (camera + shadow +
 //                                          the camera hits' reflection / refraction rays)
+//   .last_wide_packet_rays (int): of the rays the last intersect / intersect_ids / occluded call
+//                                          traced in packets, those in 32-ray packets
 //   .reorder (bool, read/write, default True): with packets, the three queries trace windows of
 //                                          rays given in image rows 4 rows at a time
 //                                          (ray_order.h; results identical either way);
@@ -50,6 +52,7 @@
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/string.h>
 
+#include <atomic>
 #include <memory>
 #include <string>
 
@@ -115,9 +118,11 @@ public:
         auto prim = alloc<int32_t>(n, -1);
         auto obj = alloc<int32_t>(n, -1);
         auto mat = alloc<int32_t>(n, -1);
+        std::atomic<size_t> wide{0};
         run_windows(r, [&](size_t count, auto idx, auto at) {
-            return intersect_batch(*tracer_, 0, count, m, packets_, at,
-                                   [&](size_t j, const Ray<Real> &ray, const HitRecord<Real> &rec) {
+            size_t w = 0;
+            const size_t np = intersect_batch(*tracer_, 0, count, m, packets_, at,
+                                              [&](size_t j, const Ray<Real> &ray, const HitRecord<Real> &rec) {
                     if (rec.prim < 0) return;
                     const size_t i = idx(j);
                     const SurfaceHit<Real> h = tracer_->surface(ray, rec);
@@ -134,8 +139,11 @@ public:
                         ng[3 * i + k] = h.ng[k];
                         ns[3 * i + k] = h.ns[k];
                     }
-                });
+                }, &w);
+            wide += w;
+            return np;
         });
+        last_wide_packet_rays_ = wide;
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}), to_numpy(obj, {n}), to_numpy(mat, {n}),
                               to_numpy(bary, {n, 2}), to_numpy(pos, {n, 3}), to_numpy(perr, {n, 3}),
                               to_numpy(ng, {n, 3}), to_numpy(ns, {n, 3}));
@@ -147,14 +155,19 @@ public:
         const size_t n = r.n;
         auto t = alloc<Real>(n, std::numeric_limits<Real>::infinity());
         auto prim = alloc<int32_t>(n, -1);
+        std::atomic<size_t> wide{0};
         run_windows(r, [&](size_t count, auto idx, auto at) {
-            return intersect_batch(*tracer_, 0, count, m, packets_, at,
-                                   [&](size_t j, const Ray<Real> &, const HitRecord<Real> &rec) {
+            size_t w = 0;
+            const size_t np = intersect_batch(*tracer_, 0, count, m, packets_, at,
+                                              [&](size_t j, const Ray<Real> &, const HitRecord<Real> &rec) {
                 const size_t i = idx(j);
                 t[i] = rec.t;  // +inf on a miss
                 prim[i] = rec.prim;
-            });
+            }, &w);
+            wide += w;
+            return np;
         });
+        last_wide_packet_rays_ = wide;
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}));
     }
 
@@ -163,12 +176,16 @@ public:
         const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
         const unsigned m = check_mask(mask);
         auto out = alloc<bool>(r.n, false);
+        std::atomic<size_t> wide{0};
         run_windows(r, [&](size_t count, auto idx, auto at) {
             bool hit[kOrderWindow];  // count <= kOrderWindow (order_chunk)
-            const size_t np = occluded_batch(*tracer_, 0, count, m, packets_, at, hit);
+            size_t w = 0;
+            const size_t np = occluded_batch(*tracer_, 0, count, m, packets_, at, hit, &w);
             for (size_t j = 0; j < count; ++j) out[idx(j)] = hit[j];
+            wide += w;
             return np;
         });
+        last_wide_packet_rays_ = wide;
         return to_numpy(out, {r.n});
     }
 
@@ -306,6 +323,7 @@ public:
     void set_reorder(bool p) { reorder_ = p; }
     size_t last_packet_rays() const { return last_packet_rays_; }
     size_t last_reordered_rays() const { return last_reordered_rays_; }
+    size_t last_wide_packet_rays() const { return last_wide_packet_rays_; }
 
 private:
     template <typename Batch>
@@ -350,6 +368,7 @@ private:
     bool packets_ = true;          // coherent packets in intersect / intersect_ids / occluded / shade
     bool reorder_ = true;          // windows of those three queries in coherent order (ray_order.h)
     size_t last_packet_rays_ = 0;  // rays the last of those calls traced in packets
+    size_t last_wide_packet_rays_ = 0;  // of them, in kWidePacket packets (the three queries only)
     size_t last_reordered_rays_ = 0;  // rays the last of those three queries traced reordered
 };
 
@@ -401,7 +420,8 @@ void bind_tracer(nb::module_ &m, const char *name) {
         .def_prop_rw("packets", &PyTracer<Real>::packets, &PyTracer<Real>::set_packets)
         .def_prop_rw("reorder", &PyTracer<Real>::reorder, &PyTracer<Real>::set_reorder)
         .def_prop_ro("last_packet_rays", &PyTracer<Real>::last_packet_rays)
-        .def_prop_ro("last_reordered_rays", &PyTracer<Real>::last_reordered_rays);
+        .def_prop_ro("last_reordered_rays", &PyTracer<Real>::last_reordered_rays)
+        .def_prop_ro("last_wide_packet_rays", &PyTracer<Real>::last_wide_packet_rays);
 }
 
 }  // namespace

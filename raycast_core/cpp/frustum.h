@@ -211,8 +211,8 @@ RC_TARGET_AVX2 inline bool make_packet(const Ray<float> *rays, float extent, Pac
         p.ineg[i] = p.mixed[i] ? hmax8(ineg8[i]) : 0.0f;
         p.mixed_bound[i] = p.mixed[i] && p.tmin_lo >= 0 && p.ipos[i] >= 1 && p.ineg[i] <= -1;
     }
-    p.active = K == 32 ? 0xFFFFFFFFu : (1u << K) - 1u;
     constexpr unsigned all = K == 32 ? 0xFFFFFFFFu : (1u << K) - 1u;
+    p.active = all;
     p.kz = axis0 == all ? 0 : axis1 == all ? 1 : 2;
     p.shared_axes = axis0 == all || axis1 == all || (axis0 | axis1) == 0;
     if (p.shared_axes) {

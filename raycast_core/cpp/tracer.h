@@ -195,8 +195,8 @@ public:
     // the packet path applies to this tracer, mask and rays, writes out[k] = intersect(rays[k],
     // mask) (or occluded) for every k, bit for bit, and returns true; otherwise false, nothing
     // written (per packet: intersect_batch / occluded_batch, tracer_packet.h).
-    template <int K = kPacket> bool intersect_packet(const Ray<Real> *rays, unsigned mask, HitRecord<Real> *out) const;
-    template <int K = kPacket> bool occluded_packet(const Ray<Real> *rays, unsigned mask, bool *out) const;
+    template <int K> bool intersect_packet(const Ray<Real> *rays, unsigned mask, HitRecord<Real> *out) const;
+    template <int K> bool occluded_packet(const Ray<Real> *rays, unsigned mask, bool *out) const;
     // Whether the packet path can apply at all (float32, watertight test, 8-wide BVHs: AVX2).
     bool packets_apply() const;
     float packet_extent() const;  // where it does, the root box's largest side (make_packet's), else 0

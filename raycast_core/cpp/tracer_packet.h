@@ -1,6 +1,6 @@
 // tracer_packet.h - the tracer's coherent-packet queries (frustum.h) and the batch loops that use
-// them: intersect_batch / occluded_batch run rays [b, e) in packets of kPacket rays where the
-// packet path applies and ray by ray elsewhere, with identical results either way.
+// them: intersect_batch / occluded_batch run rays [b, e) in packets of kWidePacket or kPacket
+// rays where the packet path applies and ray by ray elsewhere, with identical results either way.
 //
 // The packet path applies to float32 tracers with 8-wide BVHs (AVX2) and the watertight triangle
 // test, one level or two (the top level is traversed by the same frustum test, its leaves hand the
@@ -349,10 +349,12 @@ bool Tracer<Real>::occluded_packet(const Ray<Real> *rays, unsigned mask, bool *o
 
 // Closest hits of rays [b, e): ray_at(i) -> Ray<Real>; f(i, ray, rec) for every ray, in index
 // order. With packets, kWidePacket consecutive rays try one wide packet first, then each
-// kPacket half its own packet, then ray by ray. Returns the number of rays traced in packets (a
-// statistic; the records do not depend on it).
+// kPacket half its own packet, then ray by ray. Returns the number of rays traced in packets and
+// adds those traced in wide packets to *in_wide where given (statistics; the records do not
+// depend on them).
 template <typename Real, typename RayAt, typename F>
-size_t intersect_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask, bool packets, RayAt &&ray_at, F &&f) {
+size_t intersect_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask, bool packets, RayAt &&ray_at, F &&f,
+                       size_t *in_wide = nullptr) {
     constexpr size_t W = size_t(kWidePacket), K = size_t(kPacket);
     Ray<Real> rays[W];
     HitRecord<Real> recs[W];
@@ -366,8 +368,12 @@ size_t intersect_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask
     };
     for (; packets && i + W <= e; i += W) {
         for (size_t k = 0; k < W; ++k) rays[k] = ray_at(i + k);
-        if (tr.template intersect_packet<kWidePacket>(rays, mask, recs)) in_packets += W;
-        else halves(W);
+        if (tr.template intersect_packet<kWidePacket>(rays, mask, recs)) {
+            in_packets += W;
+            if (in_wide) *in_wide += W;
+        } else {
+            halves(W);
+        }
         for (size_t k = 0; k < W; ++k) f(i + k, rays[k], recs[k]);
     }
     for (; packets && i + K <= e; i += K) {
@@ -383,9 +389,10 @@ size_t intersect_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask
 }
 
 // Occlusion of rays [b, e) into out[i], packets where they apply (as intersect_batch); returns
-// the rays traced in packets.
+// the rays traced in packets (and adds those in wide packets to *in_wide where given).
 template <typename Real, typename RayAt>
-size_t occluded_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask, bool packets, RayAt &&ray_at, bool *out) {
+size_t occluded_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask, bool packets, RayAt &&ray_at, bool *out,
+                      size_t *in_wide = nullptr) {
     constexpr size_t W = size_t(kWidePacket), K = size_t(kPacket);
     Ray<Real> rays[W];
     size_t i = b, in_packets = 0;
@@ -398,8 +405,12 @@ size_t occluded_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask,
     };
     for (; packets && i + W <= e; i += W) {
         for (size_t k = 0; k < W; ++k) rays[k] = ray_at(i + k);
-        if (tr.template occluded_packet<kWidePacket>(rays, mask, out + i)) in_packets += W;
-        else halves(W);
+        if (tr.template occluded_packet<kWidePacket>(rays, mask, out + i)) {
+            in_packets += W;
+            if (in_wide) *in_wide += W;
+        } else {
+            halves(W);
+        }
     }
     for (; packets && i + K <= e; i += K) {
         for (size_t k = 0; k < K; ++k) rays[k] = ray_at(i + k);

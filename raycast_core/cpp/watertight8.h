@@ -58,8 +58,10 @@ RC_TARGET_AVX2 RC_ALWAYS_INLINE __m256 max_abs3(__m256 a, __m256 b, __m256 c) {
 // <= 4.01 u M + 2^-149 with M = fl(mx my) >= |fl(p)|, |fl(q)| (mx, my: the largest |x|, |y| of the
 // three vertices; every product is an x times a y). err = max(2^-20 M, 2^-100) exceeds that bound
 // by more than 2^-126, so e < -err proves p - q <= -2^-126 (its rounding to float in edge8 stays
-// negative) and e > err proves it positive. Overflow gives err = inf (nothing decided); NaN
-// lanes may be rejected, and never hit in the full test either. (Rounding is monotone, so a
+// negative) and e > err proves it positive. Overflow of M gives err = inf (nothing decided); a
+// difference e that overflows while M is finite has the sign of p - q (monotone rounding) and a
+// magnitude far above 2^-126; M = NaN (inf * 0) leaves err = 2^-100 with every e 0 or NaN, so
+// nothing is decided; NaN lanes may be rejected, and never hit in the full test either. (Rounding is monotone, so a
 // strict sign of e already implies that sign of p - q; the bound guarantees the magnitude, that
 // edge8 cannot round p - q to 0. Measured: 78-80 % of the packet leaf's calls end here.)
 RC_TARGET_AVX2 RC_ALWAYS_INLINE unsigned sign_conflicts8(__m256 ax, __m256 ay, __m256 bx, __m256 by, __m256 cx,
