@@ -136,11 +136,13 @@ def test_rays_through_edges_and_vertices(scale, shift):
     - 1 (and shifted to 300) to 1e-11 and 1e11: results bit for bit equal, no ray leaks.
     - 1e-12, 1e-13: the filter's absolute floor 2^-100 governs (2^-20 M < 2^-100 for products
       under 2^-80 ~ 8e-25), and the distance's numerator is near or below float32's subnormal
-      limit (1.2e-38), so distances lose bits: equally distant triangles at a shared edge tie,
-      and which one a ray reports depends on the order of the leaves it visits, which packets and
-      single rays do not share (measured: 1 ray of 18,304 differs, in prim_id, and in t by at most
-      9e-7 relative at 3e-13). Asserted: the same hit/miss and occlusion answers on both paths,
-      t to a relative 1e-5, no leak.
+      limit (1.2e-38), so distances lose bits and one of two triangles at a shared edge may
+      come out closer than its BVH box's entry distance; the traversals skip boxes that start
+      beyond the closest hit so far, packets and single rays at different moments, so they may
+      report different ones of the two (measured: 1 ray of 18,304 differs, in prim_id, and in t
+      by at most 9e-7 relative at 3e-13; each path alone finds both triangles when they are the
+      whole scene). Asserted: the same hit/miss and occlusion answers on both paths, t to a
+      relative 1e-5 (10x the largest measured difference), no leak.
     - 1e-18, 1e-22 (numerator underflows to 0) and 1e14 (~1e42 overflows): the float32 test cannot
       resolve the mesh at all (measured: leaks from 1e-14, every ray misses from 1e-15); float64
       is the setting for such scenes. Asserted: both paths agree, and every ray misses (the
