@@ -97,6 +97,27 @@ def test_wide_packet_falls_back_to_its_halves(incoherent):
         assert tr.last_wide_packet_rays == wide
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_wide_packet_count_sums_over_windows_and_workers(threads):
+    """A batch of many windows (kChunk = 256 rays each with reorder off) on 1 and 2 threads: the
+    wide-packet count of each query is the sum over every window, whichever worker traced it.
+    512 groups of 32 rays, every third group random (no packet), the others one cone each."""
+    rng = np.random.default_rng(threads)
+    groups = [random_rays(32, rng) if g % 3 == 0 else cone(32, rng, spread=0.02) for g in range(512)]
+    o = np.concatenate([g[0] for g in groups])
+    d = np.concatenate([g[1] for g in groups])
+    t0, t1 = np.zeros(len(o)), np.full(len(o), np.inf)
+    tr = sphere_tracer()
+    tr.threads = threads
+    if not packets_possible(tr):
+        pytest.skip("packet path not available on this CPU")
+    wide = 32 * sum(1 for g in range(512) if g % 3)
+    for query in (tr.intersect, tr.intersect_ids, tr.occluded):
+        query(o, d, t0, t1)
+        assert tr.last_wide_packet_rays == wide
+        assert tr.last_packet_rays == wide   # no random group yields a 16-ray half packet
+
+
 # The grid's scales (test_rays_through_edges_and_vertices), measured with this test's rays: from
 # EXACT up to WATERTIGHT[1] the two paths agree bit for bit; within WATERTIGHT no ray leaks.
 EXACT = 1e-11

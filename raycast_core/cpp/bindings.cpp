@@ -52,7 +52,6 @@
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/string.h>
 
-#include <atomic>
 #include <memory>
 #include <string>
 
@@ -118,11 +117,9 @@ public:
         auto prim = alloc<int32_t>(n, -1);
         auto obj = alloc<int32_t>(n, -1);
         auto mat = alloc<int32_t>(n, -1);
-        std::atomic<size_t> wide{0};
-        run_windows(r, [&](size_t count, auto idx, auto at) {
-            size_t w = 0;
-            const size_t np = intersect_batch(*tracer_, 0, count, m, packets_, at,
-                                              [&](size_t j, const Ray<Real> &ray, const HitRecord<Real> &rec) {
+        run_windows(r, [&](size_t count, auto idx, auto at, size_t &wide) {
+            return intersect_batch(*tracer_, 0, count, m, packets_, at,
+                                   [&](size_t j, const Ray<Real> &ray, const HitRecord<Real> &rec) {
                     if (rec.prim < 0) return;
                     const size_t i = idx(j);
                     const SurfaceHit<Real> h = tracer_->surface(ray, rec);
@@ -139,11 +136,8 @@ public:
                         ng[3 * i + k] = h.ng[k];
                         ns[3 * i + k] = h.ns[k];
                     }
-                }, &w);
-            wide += w;
-            return np;
+                }, &wide);
         });
-        last_wide_packet_rays_ = wide;
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}), to_numpy(obj, {n}), to_numpy(mat, {n}),
                               to_numpy(bary, {n, 2}), to_numpy(pos, {n, 3}), to_numpy(perr, {n, 3}),
                               to_numpy(ng, {n, 3}), to_numpy(ns, {n, 3}));
@@ -155,19 +149,14 @@ public:
         const size_t n = r.n;
         auto t = alloc<Real>(n, std::numeric_limits<Real>::infinity());
         auto prim = alloc<int32_t>(n, -1);
-        std::atomic<size_t> wide{0};
-        run_windows(r, [&](size_t count, auto idx, auto at) {
-            size_t w = 0;
-            const size_t np = intersect_batch(*tracer_, 0, count, m, packets_, at,
-                                              [&](size_t j, const Ray<Real> &, const HitRecord<Real> &rec) {
+        run_windows(r, [&](size_t count, auto idx, auto at, size_t &wide) {
+            return intersect_batch(*tracer_, 0, count, m, packets_, at,
+                                   [&](size_t j, const Ray<Real> &, const HitRecord<Real> &rec) {
                 const size_t i = idx(j);
                 t[i] = rec.t;  // +inf on a miss
                 prim[i] = rec.prim;
-            }, &w);
-            wide += w;
-            return np;
+            }, &wide);
         });
-        last_wide_packet_rays_ = wide;
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}));
     }
 
@@ -176,16 +165,12 @@ public:
         const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
         const unsigned m = check_mask(mask);
         auto out = alloc<bool>(r.n, false);
-        std::atomic<size_t> wide{0};
-        run_windows(r, [&](size_t count, auto idx, auto at) {
+        run_windows(r, [&](size_t count, auto idx, auto at, size_t &wide) {
             bool hit[kOrderWindow];  // count <= kOrderWindow (order_chunk)
-            size_t w = 0;
-            const size_t np = occluded_batch(*tracer_, 0, count, m, packets_, at, hit, &w);
+            const size_t np = occluded_batch(*tracer_, 0, count, m, packets_, at, hit, &wide);
             for (size_t j = 0; j < count; ++j) out[idx(j)] = hit[j];
-            wide += w;
             return np;
         });
-        last_wide_packet_rays_ = wide;
         return to_numpy(out, {r.n});
     }
 
@@ -328,10 +313,11 @@ public:
 private:
     template <typename Batch>
     void run_windows(const RayArrays<Real> &r, Batch &&batch) {
-        size_t stats[2];
+        size_t stats[3];
         ::run_windows(*tracer_, r, threads_, packets_, reorder_, batch, stats);
         last_packet_rays_ = stats[0];
         last_reordered_rays_ = stats[1];
+        last_wide_packet_rays_ = stats[2];
     }
     EffectPlanC check_plan(bool shadows, const AnyArray &shadow_lights, bool reflection, bool refraction,
                            int max_depth) const {
