@@ -347,77 +347,79 @@ bool Tracer<Real>::occluded_packet(const Ray<Real> *rays, unsigned mask, bool *o
     return false;
 }
 
+// The schedule both batch loops below share: rays [b, e) are loaded kWidePacket at a time
+// (ray_at(i) -> Ray<Real>) and tried as one wide packet, then each kPacket half as its own
+// packet, then ray by ray; whole kPacket groups after the last wide one start at the halves; the
+// rest, and every ray without `packets`, go ray by ray. In the callbacks, rays[j] is the ray of
+// batch index i: packet(std::integral_constant<int, K>, rays, j, i) traces rays [j, j + K) as one
+// packet, or returns false having written nothing where the packet path does not take them;
+// single(rays, j, i) traces ray j alone; group(rays, i, n) runs after each loaded group of n rays
+// (batch indices i ..). Returns the rays traced in packets and adds those traced in wide packets
+// to *in_wide where given (statistics; the answers do not depend on them).
+template <typename Real, typename RayAt, typename Packet, typename Single, typename Group>
+size_t packet_schedule(size_t b, size_t e, bool packets, RayAt &&ray_at, Packet &&packet, Single &&single,
+                       Group &&group, size_t *in_wide) {
+    constexpr size_t W = size_t(kWidePacket), K = size_t(kPacket);
+    Ray<Real> rays[W];
+    size_t i = b, in_packets = 0, wide = 0;
+    auto halves = [&](size_t n) {
+        for (size_t h = 0; h < n; h += K) {
+            if (packet(std::integral_constant<int, kPacket>(), rays, h, i + h)) in_packets += K;
+            else
+                for (size_t k = h; k < h + K; ++k) single(rays, k, i + k);
+        }
+    };
+    for (; packets && i + W <= e; i += W) {
+        for (size_t k = 0; k < W; ++k) rays[k] = ray_at(i + k);
+        if (packet(std::integral_constant<int, kWidePacket>(), rays, 0, i)) wide += W;
+        else halves(W);
+        group(rays, i, W);
+    }
+    for (; packets && i + K <= e; i += K) {
+        for (size_t k = 0; k < K; ++k) rays[k] = ray_at(i + k);
+        halves(K);
+        group(rays, i, K);
+    }
+    for (; i < e; ++i) {
+        rays[0] = ray_at(i);
+        single(rays, 0, i);
+        group(rays, i, 1);
+    }
+    if (in_wide) *in_wide += wide;
+    return in_packets + wide;
+}
+
 // Closest hits of rays [b, e): ray_at(i) -> Ray<Real>; f(i, ray, rec) for every ray, in index
-// order. With packets, kWidePacket consecutive rays try one wide packet first, then each
-// kPacket half its own packet, then ray by ray. Returns the number of rays traced in packets and
-// adds those traced in wide packets to *in_wide where given (statistics; the records do not
-// depend on them).
+// order, traced by packet_schedule. Returns the rays traced in packets and adds those traced in
+// wide packets to *in_wide where given.
 template <typename Real, typename RayAt, typename F>
 size_t intersect_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask, bool packets, RayAt &&ray_at, F &&f,
                        size_t *in_wide = nullptr) {
-    constexpr size_t W = size_t(kWidePacket), K = size_t(kPacket);
-    Ray<Real> rays[W];
-    HitRecord<Real> recs[W];
-    size_t i = b, in_packets = 0;
-    auto halves = [&](size_t n) {
-        for (size_t h = 0; h < n; h += K) {
-            if (tr.template intersect_packet<kPacket>(rays + h, mask, recs + h)) in_packets += K;
-            else
-                for (size_t k = h; k < h + K; ++k) recs[k] = tr.intersect(rays[k], mask);
-        }
-    };
-    for (; packets && i + W <= e; i += W) {
-        for (size_t k = 0; k < W; ++k) rays[k] = ray_at(i + k);
-        if (tr.template intersect_packet<kWidePacket>(rays, mask, recs)) {
-            in_packets += W;
-            if (in_wide) *in_wide += W;
-        } else {
-            halves(W);
-        }
-        for (size_t k = 0; k < W; ++k) f(i + k, rays[k], recs[k]);
-    }
-    for (; packets && i + K <= e; i += K) {
-        for (size_t k = 0; k < K; ++k) rays[k] = ray_at(i + k);
-        halves(K);
-        for (size_t k = 0; k < K; ++k) f(i + k, rays[k], recs[k]);
-    }
-    for (; i < e; ++i) {
-        const Ray<Real> ray = ray_at(i);
-        f(i, ray, tr.intersect(ray, mask));
-    }
-    return in_packets;
+    HitRecord<Real> recs[kWidePacket];
+    return packet_schedule<Real>(
+        b, e, packets, ray_at,
+        [&](auto kc, const Ray<Real> *rays, size_t j, size_t) {
+            return tr.template intersect_packet<decltype(kc)::value>(rays + j, mask, recs + j);
+        },
+        [&](const Ray<Real> *rays, size_t j, size_t) { recs[j] = tr.intersect(rays[j], mask); },
+        [&](const Ray<Real> *rays, size_t i, size_t n) {
+            for (size_t k = 0; k < n; ++k) f(i + k, rays[k], recs[k]);
+        },
+        in_wide);
 }
 
-// Occlusion of rays [b, e) into out[i], packets where they apply (as intersect_batch); returns
-// the rays traced in packets (and adds those in wide packets to *in_wide where given).
+// Occlusion of rays [b, e) into out[i], traced by packet_schedule; returns the rays traced in
+// packets (and adds those in wide packets to *in_wide where given).
 template <typename Real, typename RayAt>
 size_t occluded_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask, bool packets, RayAt &&ray_at, bool *out,
                       size_t *in_wide = nullptr) {
-    constexpr size_t W = size_t(kWidePacket), K = size_t(kPacket);
-    Ray<Real> rays[W];
-    size_t i = b, in_packets = 0;
-    auto halves = [&](size_t n) {
-        for (size_t h = 0; h < n; h += K) {
-            if (tr.template occluded_packet<kPacket>(rays + h, mask, out + i + h)) in_packets += K;
-            else
-                for (size_t k = h; k < h + K; ++k) out[i + k] = tr.occluded(rays[k], mask);
-        }
-    };
-    for (; packets && i + W <= e; i += W) {
-        for (size_t k = 0; k < W; ++k) rays[k] = ray_at(i + k);
-        if (tr.template occluded_packet<kWidePacket>(rays, mask, out + i)) {
-            in_packets += W;
-            if (in_wide) *in_wide += W;
-        } else {
-            halves(W);
-        }
-    }
-    for (; packets && i + K <= e; i += K) {
-        for (size_t k = 0; k < K; ++k) rays[k] = ray_at(i + k);
-        halves(K);
-    }
-    for (; i < e; ++i) out[i] = tr.occluded(ray_at(i), mask);
-    return in_packets;
+    return packet_schedule<Real>(
+        b, e, packets, ray_at,
+        [&](auto kc, const Ray<Real> *rays, size_t j, size_t i) {
+            return tr.template occluded_packet<decltype(kc)::value>(rays + j, mask, out + i);
+        },
+        [&](const Ray<Real> *rays, size_t j, size_t i) { out[i] = tr.occluded(rays[j], mask); },
+        [](const Ray<Real> *, size_t, size_t) {}, in_wide);
 }
 
 }  // namespace rc
