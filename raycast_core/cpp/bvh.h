@@ -31,9 +31,10 @@
 // rule, any hit) are identical to the binary traversal.
 //
 // 8-wide layout (Bvh8Node, 256 bytes): the same collapse with up to 8 children, used instead of
-// the 4-wide one by float32 tracers when the CPU has AVX2 and POPCNT (cpu_has_avx2, checked at run
-// time; the extension itself is built for the x86-64 baseline, only the functions marked
-// RC_TARGET_AVX2 here and in frustum.h, watertight8.h and tracer_packet.h are compiled for AVX2).
+// the 4-wide one by float32 tracers when the CPU has AVX2 and POPCNT (cpu_has_avx2, checked
+// at run time; the extension itself is built for the x86-64 baseline, only the functions marked
+// RC_TARGET_AVX2 here and in bvh8.h, frustum.h, watertight8.h and tracer_packet.h are compiled for
+// AVX2). Its single-ray traversal is in bvh8.h.
 //
 // Traversal: an interior node tests its 4 child boxes in [tmin, limit]; the nearest hit child is
 // visited next, the others are pushed far to near with their entry distances; popped entries whose
@@ -58,8 +59,10 @@
 
 #if defined(__GNUC__)
 #define RC_ALWAYS_INLINE inline __attribute__((always_inline))
+#define RC_ALWAYS_INLINE_LAMBDA __attribute__((always_inline))  // after a lambda's parameter list
 #else
 #define RC_ALWAYS_INLINE inline
+#define RC_ALWAYS_INLINE_LAMBDA
 #endif
 
 namespace rc {
@@ -398,77 +401,6 @@ inline bool bvh_traverse_wide(const Bvh &bvh, const RayPre<Real> &ray, unsigned 
     }
 }
 
-#if RC_BVH_AVX2
-// The 8-wide traversal (float rays): bvh_traverse_wide's algorithm with 8 children per node; the
-// child test is the 4-wide SSE test's arithmetic on 8 lanes (vmaxps / vminps keep the old bound
-// on NaN as maxps / minps do; the comparison is the ordered <=), so the leaves reached are
-// again a superset of the binary traversal's and results are identical.
-template <bool kCheckVis, typename Leaf>
-RC_TARGET_AVX2 bool bvh8_traverse(const Bvh &bvh, const RayPre<float> &ray, unsigned mask, const float &limit, Leaf &leaf) {
-    const Bvh8Node *N = bvh.wide8.data();
-    struct Entry {
-        uint32_t ref;
-        uint32_t count;
-        float t;
-    };
-    Entry stack[kWide8StackSize];
-    int sp = 0;
-    Entry cur{0, 0, ray.tmin};
-    int near[3], far[3];
-    __m256 o8[3], inv8[3];
-    for (int i = 0; i < 3; ++i) {
-        near[i] = ray.neg[i] ? 24 + 8 * i : 8 * i;
-        far[i] = ray.neg[i] ? 8 * i : 24 + 8 * i;
-        o8[i] = _mm256_set1_ps(ray.o[i]);
-        inv8[i] = _mm256_set1_ps(ray.inv_d[i]);
-    }
-    const __m256 tmin8 = _mm256_set1_ps(ray.tmin);
-    const __m256 widen = _mm256_set1_ps(1.0f + 2.0f * gamma<float>(3));
-    for (;;) {
-        if (cur.count) {
-            if (leaf(cur.ref, unsigned(cur.count))) return true;
-        } else {
-            const Bvh8Node &n = N[cur.ref];
-            unsigned bits = 255;
-            if constexpr (kCheckVis) {
-                bits = 0;
-                for (int c = 0; c < 8; ++c) bits |= unsigned((n.vis[c] & mask) != 0) << c;
-            }
-            const float *box = &n.lo[0][0];
-            __m256 t0 = tmin8, t1 = _mm256_set1_ps(limit);
-            for (int i = 0; i < 3; ++i) {
-                const __m256 tn = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(box + near[i]), o8[i]), inv8[i]);
-                const __m256 tf = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(box + far[i]), o8[i]), inv8[i]), widen);
-                t0 = _mm256_max_ps(tn, t0);
-                t1 = _mm256_min_ps(tf, t1);
-            }
-            alignas(32) float te[8];
-            _mm256_store_ps(te, t0);
-            bits &= unsigned(_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ)));
-            if (bits) {
-                if (bvh.prefetch) prefetch_children(bvh, N, n, bits);
-                order_children<8>(bits, te, [&](int c) { return Entry{n.ref[c], n.count[c], te[c]}; }, stack, sp, cur);
-                continue;
-            }
-        }
-        if (!pop_reachable(stack, sp, limit, cur)) return false;
-    }
-}
-#endif
-
-template <typename Real, typename Leaf>
-inline bool bvh_traverse(const Bvh &bvh, const RayPre<Real> &ray, unsigned mask, const Real &limit, Leaf &&leaf) {
-#if RC_BVH_AVX2
-    if constexpr (std::is_same_v<Real, float>) {
-        if (!bvh.wide8.empty()) {
-            if (bvh.uniform_vis & mask) return bvh8_traverse<false>(bvh, ray, mask, limit, leaf);
-            return bvh8_traverse<true>(bvh, ray, mask, limit, leaf);
-        }
-    }
-#endif
-    if (bvh.wide.empty()) return false;
-    if (bvh.uniform_vis & mask) return bvh_traverse_wide<false>(bvh, ray, mask, limit, leaf);
-    return bvh_traverse_wide<true>(bvh, ray, mask, limit, leaf);
-}
-
 }  // namespace rc
+
+#include "bvh8.h"  // the 8-wide (AVX2) traversal and bvh_traverse, which picks the traversal
