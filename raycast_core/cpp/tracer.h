@@ -36,6 +36,7 @@
 #include <vector>
 
 #include "bvh.h"
+#include "edge4.h"
 #include "frustum.h"
 #include "offset.h"
 #include "plane.h"
@@ -281,6 +282,7 @@ private:
     struct PackRay {
         __m128 ox, oy, oz, Sx, Sy, Sz, tmin;
         int kx, ky, kz;
+        PackRay() = default;
         explicit PackRay(const WatertightRay<float> &w, float tmin_)
             : ox(_mm_set1_ps(w.ox)), oy(_mm_set1_ps(w.oy)), oz(_mm_set1_ps(w.oz)), Sx(_mm_set1_ps(w.Sx)),
               Sy(_mm_set1_ps(w.Sy)), Sz(_mm_set1_ps(w.Sz)), tmin(_mm_set1_ps(tmin_)), kx(w.kx), ky(w.ky), kz(w.kz) {}
@@ -291,8 +293,27 @@ private:
               Sx(_mm_set1_ps(P.sh[3][k])), Sy(_mm_set1_ps(P.sh[4][k])), Sz(_mm_set1_ps(P.sh[5][k])),
               tmin(_mm_set1_ps(P.tmin[k])), kx(P.kx), ky(P.ky), kz(P.kz) {}
     };
-    template <typename Hit>
-    bool test_pack(const Blas &B, size_t p, const PackRay &pr, float limit, Hit &&hit) const;
+    // Edge: Edge4Sse or Edge4Avx (edge4.h), for the caller's target (definition: tracer_pack4.h).
+    template <typename Edge, typename Hit>
+    RC_ALWAYS_INLINE bool test_pack(const Blas &B, size_t p, const PackRay &pr, float limit, Hit &&hit) const;
+
+    // The single-ray traversal of a BLAS whose primitives are all visible to the query, with
+    // leaf(edge, first, count) (an always-inline lambda that runs test_pack<decltype(edge)>)
+    // wrapped in a leaf function for the traversal's target: an AVX2 one with Edge4Avx for the
+    // 8-wide BVH, a baseline one with Edge4Sse for the 4-wide BVH (edge4.h).
+    // The wrapper is a call from the traversal loop, not inlined into it (stop 19 measured the
+    // inlined leaf 0.93-0.94x).
+    template <typename Leaf>
+    static bool traverse_packs(const Bvh &bvh, const RayPre<float> &r, unsigned mask, const float &limit, Leaf &leaf) {
+#if RC_BVH_AVX2
+        if (!bvh.wide8.empty()) {
+            auto leaf8 = [&](uint32_t first, unsigned count) RC_TARGET_AVX2 { return leaf(Edge4Avx{}, first, count); };
+            return bvh8_traverse<false>(bvh, r, mask, limit, leaf8);
+        }
+#endif
+        auto leaf4 = [&](uint32_t first, unsigned count) { return leaf(Edge4Sse{}, first, count); };
+        return bvh_traverse(bvh, r, mask, limit, leaf4);
+    }
 #endif
 
 #if RC_BVH_AVX2
@@ -315,6 +336,34 @@ private:
     uint32_t packet_scene(Packet<K> &P, const RayPre<Real> *pre, const WatertightRay<Real> *wr, unsigned mask,
                           Accept &accept) const;
 
+    // A ray's WatertightRay (three divisions) and, float32, its PackRay, built at the first leaf
+    // that needs them: a ray that reaches no leaf (most misses of an incoherent batch) never pays
+    // for them. The values are the constructors', whenever they are built.
+    struct LazyWatertight {
+        const Ray<Real> &ray;
+        WatertightRay<Real> wr;
+        bool have_wr = false;
+#if RC_BVH_SSE
+        PackRay pr;
+        bool have_pr = false;
+        const PackRay &pack(float tmin) {
+            if (!have_pr) {
+                pr = PackRay(watertight(), tmin);
+                have_pr = true;
+            }
+            return pr;
+        }
+#endif
+        explicit LazyWatertight(const Ray<Real> &r) : ray(r) {}
+        const WatertightRay<Real> &watertight() {
+            if (!have_wr) {
+                wr = WatertightRay<Real>(ray.o, ray.d);
+                have_wr = true;
+            }
+            return wr;
+        }
+    };
+
     // kTwo: the two-level traversal (a separate instantiation, so that the single-level one is
     // the same code as without the top level).
     template <TriangleTest TT>
@@ -326,7 +375,7 @@ private:
         HitRecord<Real> best;
         if (!ray.valid()) return best;
         const RayPre<Real> r(ray);
-        const WatertightRay<Real> wr(ray.o, ray.d);
+        LazyWatertight lazy(ray);
         Real limit = ray.tmax;
         auto accept = [&](Real t, int32_t id, Real b0, Real b1, Real b2, uint32_t slot = UINT32_MAX, uint32_t bi = 0) {
             if (t < best.t || (t == best.t && id < best.prim)) {
@@ -343,17 +392,18 @@ private:
             // smallest (t, id)).
             if constexpr (std::is_same_v<Real, float> && TT == TriangleTest::watertight) {
                 if (B.bvh.uniform_vis & mask) {
-                    const PackRay pr(wr, r.tmin);
                     auto hit = [&](float t, int32_t id, float b0, float b1, float b2, uint32_t slot) {
                         accept(t, base + id, b0, b1, b2, slot, uint32_t(bi));
                         return false;
                     };
-                    bvh_traverse(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) {
+                    auto leaf = [&](auto edge, uint32_t first, unsigned count) RC_ALWAYS_INLINE_LAMBDA {
+                        const PackRay &pr = lazy.pack(r.tmin);
                         for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
-                            test_pack(B, p, pr, limit, hit);
+                            test_pack<decltype(edge)>(B, p, pr, limit, hit);
                         if (S_) spheres_in_leaf(B, first, count, r, limit, mask, [&](Real t, int32_t id) { accept(t, base + id, 0, 0, 0, UINT32_MAX, uint32_t(bi)); return false; });
                         return false;
-                    });
+                    };
+                    traverse_packs(B.bvh, r, mask, limit, leaf);
                     return false;
                 }
             }
@@ -363,7 +413,7 @@ private:
                 for (size_t s = first; s < size_t(first) + count; ++s) {
                     if (!(S.vis[s] & mask)) continue;
                     TriHit<Real> h;
-                    if (test_slot<TT>(S, s, r, wr, limit, h)) accept(h.t, base + S.id[s], h.b0, h.b1, h.b2, uint32_t(s), uint32_t(bi));
+                    if (test_slot<TT>(S, s, r, lazy.watertight(), limit, h)) accept(h.t, base + S.id[s], h.b0, h.b1, h.b2, uint32_t(s), uint32_t(bi));
                 }
                 return false;
             });
@@ -420,20 +470,21 @@ private:
         if (!ray.valid()) return false;
         const RayPre<Real> r(ray);
         if (planes_occlude(ray, mask)) return true;
-        const WatertightRay<Real> wr(ray.o, ray.d);
+        LazyWatertight lazy(ray);
         const Real limit = ray.tmax;
         auto visit = [&](size_t bi) {
             const Blas &B = *blases_[bi];
 #if RC_BVH_SSE
             if constexpr (std::is_same_v<Real, float> && TT == TriangleTest::watertight) {
                 if (B.bvh.uniform_vis & mask) {
-                    const PackRay pr(wr, r.tmin);
                     auto hit = [](float, int32_t, float, float, float, uint32_t) { return true; };
-                    return bvh_traverse(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) {
+                    auto leaf = [&](auto edge, uint32_t first, unsigned count) RC_ALWAYS_INLINE_LAMBDA {
+                        const PackRay &pr = lazy.pack(r.tmin);
                         for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe; ++p)
-                            if (test_pack(B, p, pr, limit, hit)) return true;
+                            if (test_pack<decltype(edge)>(B, p, pr, limit, hit)) return true;
                         return S_ && spheres_in_leaf(B, first, count, r, limit, mask, [](Real, int32_t) { return true; });
-                    });
+                    };
+                    return traverse_packs(B.bvh, r, mask, limit, leaf);
                 }
             }
 #endif
@@ -441,7 +492,7 @@ private:
             return bvh_traverse(B.bvh, r, mask, limit, [&](uint32_t first, unsigned count) {
                 for (size_t s = first; s < size_t(first) + count; ++s) {
                     TriHit<Real> h;
-                    if ((S.vis[s] & mask) && test_slot<TT>(S, s, r, wr, limit, h)) return true;
+                    if ((S.vis[s] & mask) && test_slot<TT>(S, s, r, lazy.watertight(), limit, h)) return true;
                 }
                 return false;
             });

@@ -1,22 +1,17 @@
 // tracer_pack4.h - the float32 watertight test of one 4-triangle packet (TriPack4) against one
-// ray with SSE2 (member definition, included at the end of tracer.h; see test_pack there).
+// ray (member definition, included at the end of tracer.h; see test_pack there).
+//
+// test_pack is always inlined and takes its edge functions from a policy (edge4.h): Edge4Sse in
+// the 4-wide traversal's baseline leaves, Edge4Avx in the AVX2 leaves of the 8-wide traversals
+// (closest_impl / any_impl through traverse_packs, and packet_blas).
 #pragma once
 
 #if RC_BVH_SSE
 namespace rc {
 
-// a*b - c*d per lane as exact double products rounded once to float (edge_function(float)),
-// two lanes per __m128d.
-RC_ALWAYS_INLINE __m128 edge4(__m128 a, __m128 b, __m128 c, __m128 d) {
-    const __m128d lo = _mm_sub_pd(_mm_mul_pd(_mm_cvtps_pd(a), _mm_cvtps_pd(b)), _mm_mul_pd(_mm_cvtps_pd(c), _mm_cvtps_pd(d)));
-    const __m128d hi = _mm_sub_pd(_mm_mul_pd(_mm_cvtps_pd(_mm_movehl_ps(a, a)), _mm_cvtps_pd(_mm_movehl_ps(b, b))),
-                                  _mm_mul_pd(_mm_cvtps_pd(_mm_movehl_ps(c, c)), _mm_cvtps_pd(_mm_movehl_ps(d, d))));
-    return _mm_movelh_ps(_mm_cvtpd_ps(lo), _mm_cvtpd_ps(hi));
-}
-
 template <typename Real>
-template <typename Hit>
-bool Tracer<Real>::test_pack(const Blas &B, size_t p, const PackRay &pr, float limit, Hit &&hit) const {
+template <typename Edge, typename Hit>
+RC_ALWAYS_INLINE bool Tracer<Real>::test_pack(const Blas &B, size_t p, const PackRay &pr, float limit, Hit &&hit) const {
     const TriPack4 &pk = B.packs[p];
     const __m128 az = _mm_sub_ps(_mm_load_ps(pk.v[pr.kz]), pr.oz);
     const __m128 bz = _mm_sub_ps(_mm_load_ps(pk.v[3 + pr.kz]), pr.oz);
@@ -27,7 +22,7 @@ bool Tracer<Real>::test_pack(const Blas &B, size_t p, const PackRay &pr, float l
     const __m128 by = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[3 + pr.ky]), pr.oy), _mm_mul_ps(pr.Sy, bz));
     const __m128 cx = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[6 + pr.kx]), pr.ox), _mm_mul_ps(pr.Sx, cz));
     const __m128 cy = _mm_add_ps(_mm_sub_ps(_mm_load_ps(pk.v[6 + pr.ky]), pr.oy), _mm_mul_ps(pr.Sy, cz));
-    const __m128 e0 = edge4(bx, cy, by, cx), e1 = edge4(cx, ay, cy, ax), e2 = edge4(ax, by, ay, bx);
+    const __m128 e0 = Edge::edge4(bx, cy, by, cx), e1 = Edge::edge4(cx, ay, cy, ax), e2 = Edge::edge4(ax, by, ay, bx);
     const __m128 zero = _mm_setzero_ps();
     const __m128 neg = _mm_or_ps(_mm_or_ps(_mm_cmplt_ps(e0, zero), _mm_cmplt_ps(e1, zero)), _mm_cmplt_ps(e2, zero));
     const __m128 pos = _mm_or_ps(_mm_or_ps(_mm_cmpgt_ps(e0, zero), _mm_cmpgt_ps(e1, zero)), _mm_cmpgt_ps(e2, zero));

@@ -200,7 +200,8 @@ uint32_t Tracer<Real>::packet_blas(size_t bi, Packet<K> &P, const RayPre<Real> *
             if constexpr (!kAny) accept(k, t, base + id, b0, b1, b2, slot, uint32_t(bi));
             else (void)t, (void)id, (void)b0, (void)b1, (void)b2, (void)slot, (void)k;
         };
-        auto leaf = [&](uint32_t first, unsigned count, uint32_t ray_bits) -> uint32_t {
+        // AVX2, as its only caller bvh8_traverse_packet, so that test_pack<Edge4Avx> inlines (edge4.h).
+        auto leaf = [&](uint32_t first, unsigned count, uint32_t ray_bits) RC_TARGET_AVX2 -> uint32_t {
             uint32_t done = 0;
             // Rays in the lanes (one 8-lane test per triangle) or ray by ray (test_pack: one test
             // per 4 triangles), whichever takes fewer tests: few rays reach each small leaf of a
@@ -233,7 +234,7 @@ uint32_t Tracer<Real>::packet_blas(size_t bi, Packet<K> &P, const RayPre<Real> *
                     if (!lanes) {
                         const PackRay pr = P.shared_axes ? PackRay(P, k) : PackRay(wr[k], pre[k].tmin);
                         for (size_t p = first / 4, pe = (size_t(first) + count + 3) / 4; p < pe && !(kAny && hit); ++p)
-                            test_pack(B, p, pr, P.limit[k], one);
+                            test_pack<Edge4Avx>(B, p, pr, P.limit[k], one);
                     }
                     if (S_ && !(kAny && hit))
                         spheres_in_leaf(B, first, count, pre[k], P.limit[k], mask, [&](float t, int32_t id) {
