@@ -13,6 +13,7 @@ The rays are chosen where a box test that culls too much shows: they hit a grid 
 squares exactly at shared edges and vertices (where the hit lies on the faces of flat leaf boxes),
 graze those faces at shallow angles, and start on them; plus random rays on a jittered mesh.
 """
+import functools
 import json
 import os
 import subprocess
@@ -89,6 +90,7 @@ def _jittered_mesh(seed=2):
     return b.build(), o, d
 
 
+@functools.lru_cache(maxsize=1)
 def _cases():
     scene, floor, wall = _grid_scene()
     o, d = _grid_rays(floor, wall)
@@ -126,7 +128,9 @@ _CHILD = textwrap.dedent("""
 def baseline():
     env = dict(os.environ, RC_NO_AVX2="1")
     here = os.path.dirname(os.path.abspath(__file__))
-    r = subprocess.run([sys.executable, "-c", _CHILD, here], env=env, capture_output=True, text=True, timeout=300)
+    # -P as in this process (scripts/sanitize.sh): the child imports the same raycast_core._core.
+    cmd = [sys.executable] + (["-P"] if sys.flags.safe_path else []) + ["-c", _CHILD, here]
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout.strip().splitlines()[-1])
 

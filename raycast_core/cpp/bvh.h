@@ -32,9 +32,9 @@
 //
 // 8-wide layout (Bvh8Node, 256 bytes): the same collapse with up to 8 children, used instead of
 // the 4-wide one by float32 tracers when the CPU has AVX2 and POPCNT (cpu_has_avx2, checked
-// at run time; the extension itself is built for the x86-64 baseline, only the functions marked
-// RC_TARGET_AVX2 here and in bvh8.h, frustum.h, watertight8.h and tracer_packet.h are compiled for
-// AVX2). Its single-ray traversal is in bvh8.h.
+// at run time; the extension itself is built for the x86-64 baseline, only the functions and
+// lambdas marked RC_TARGET_AVX2 (in bvh8.h, edge4.h, frustum.h, watertight8.h and tracer_packet.h)
+// are compiled for AVX2). Its single-ray traversal is in bvh8.h.
 //
 // Traversal: an interior node tests its 4 child boxes in [tmin, limit]; the nearest hit child is
 // visited next, the others are pushed far to near with their entry distances; popped entries whose

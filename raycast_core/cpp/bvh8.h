@@ -10,17 +10,32 @@
 // distances are fl(fl(b - o) rho_far), rho_far = fl(rho (1 + 12u)) computed once per ray, instead
 // of fl(fl(fl(b - o) rho) w), w = 1 + 2 gamma(3) = 1 + 6u: one multiply per axis and node less,
 // and one less on the far bound's path (in-process A/B, docs/benchmarks.md, stop 20).
-// It enters every box the 4-wide / binary test enters, so the leaves reached are again a superset
-// of the binary traversal's and results are identical to it. Proof (u = 2^-24; x = fl(b - o) is
-// the same in both; a positive product x rho, the far distance of a box ahead; magnitudes for
-// either sign of rho): the old far distance is at most x rho w (1 + u)^2, the new one at least
-// x rho (1 + 12u)(1 - u)^2, and (1 + 12u)(1 - u)^2 >= (1 + 6u)(1 + u)^2 since
-// 12u - 2u >= 6u + 2u + O(u^2). (In the normal range; at subnormal distances both lose bits and
-// either may round to zero first, docs/benchmarks.md stop 19 section 5.) A far distance below zero
-// culls the box in both (t0 >= tmin >= 0), and rho = +-inf gives inf or NaN (0 * inf) in both.
-// 1 + 12u = 1 + 6 * 2^-23 is exact in float. vmaxps / vminps keep the old bound on NaN as maxps /
-// minps do, and the comparison is the ordered <=, as in the 4-wide test.
+// It enters every box the 4-wide / binary test enters (wherever the far distances are normal
+// numbers, below), so the leaves reached are again a superset of the binary traversal's and
+// results are identical to it. Proof (u = 2^-24; x = fl(b - o) is the same in both tests):
+//   - x rho > 0 (the far face ahead), fl(x rho) normal: the old far distance is at most
+//     x rho w (1 + u)^2, the new one at least x rho (1 + 12u)(1 - u)^2, and
+//     (1 + 12u)(1 - u)^2 - (1 + 6u)(1 + u)^2 = 2u - 36u^2 + 6u^3 > 0. 1 + 12u = 1 + 6 * 2^-23
+//     and w are exact in float.
+//   - x rho < 0 (the far face behind the origin): both distances are negative and cull the box,
+//     since t0 >= tmin >= 0 (the contract in ray.h, checked by the bindings' check_rays).
+//   - x = 0: both 0; rho = +-inf (a zero direction component): inf or NaN (0 * inf) in both,
+//     and NaN keeps the old bound. rho_far may overflow where rho does not (|d| below about
+//     2^-128): then x = 0 gives NaN (no bound: more permissive) and x != 0 an infinity of the
+//     product's sign, never below the old value ahead and still negative behind.
+//   - fl(x rho) subnormal (|x rho| < 2^-126, a face within about 1e-38 of the origin in t): the
+//     new value may be one step (2^-149) further from zero than the old one, e.g. -2^-149 where
+//     the old one rounds to -0, and then a box ending at the origin is culled that a ray with
+//     tmin = 0 entered before. Hits in it are at t < 2^-126, below what float32 distances resolve
+//     (docs/benchmarks.md, stop 19 section 5). Never the other way: the new value's magnitude is
+//     never below fl(x rho)'s.
+// vmaxps / vminps keep the old bound on NaN as maxps / minps do, and the comparison is the
+// ordered <=, as in the 4-wide test. tests/test_cpp_bvh8.py compares this path with the 4-wide
+// one bit for bit on rays through shared edges of flat leaf boxes (without the 1 + 12u scale it
+// fails).
 #pragma once
+
+#include "bvh.h"  // normally included from its end; this makes the header stand alone
 
 #if RC_BVH_AVX2
 namespace rc {

@@ -1,6 +1,7 @@
 // edge4.h - the edge functions of the 4-triangle watertight test (test_pack, tracer_pack4.h):
 // a*b - c*d for 4 float lanes, as exact double products rounded once to float, the value of
-// edge_function(float) (triangle.h) lane by lane.
+// edge_function(float) (triangle.h) lane by lane; and traverse_packs, the single-ray traversal
+// whose leaf function is compiled with the edge policy of the traversal's target.
 //
 // Two policies with the same IEEE operations (exact float -> double conversions, one rounding per
 // product and per difference, one to float), so the same bits: Edge4Sse, two doubles per SSE2
@@ -33,6 +34,24 @@ struct Edge4Avx {
     }
 };
 #endif
+
+// The single-ray traversal of a BLAS whose primitives are all visible to the query, with
+// leaf(edge, first, count) (an always-inline lambda that runs test_pack<decltype(edge)>)
+// wrapped in a leaf function for the traversal's target: an AVX2 one with Edge4Avx for the
+// 8-wide BVH, a baseline one with Edge4Sse for the 4-wide BVH.
+// Whether the wrapper is inlined into the traversal loop is left to GCC (stop 19 measured a leaf
+// forced inline 0.93-0.94x).
+template <typename Leaf>
+inline bool traverse_packs(const Bvh &bvh, const RayPre<float> &r, unsigned mask, const float &limit, Leaf &leaf) {
+#if RC_BVH_AVX2
+    if (!bvh.wide8.empty()) {
+        auto leaf8 = [&](uint32_t first, unsigned count) RC_TARGET_AVX2 { return leaf(Edge4Avx{}, first, count); };
+        return bvh8_traverse<false>(bvh, r, mask, limit, leaf8);
+    }
+#endif
+    auto leaf4 = [&](uint32_t first, unsigned count) { return leaf(Edge4Sse{}, first, count); };
+    return bvh_traverse(bvh, r, mask, limit, leaf4);
+}
 
 }  // namespace rc
 #endif

@@ -6,7 +6,8 @@
 // data in BVH leaf order, 9 Reals per slot): triangle p0, p1, p2; sphere c, r (rest unused).
 // Every leaf starts at a slot that is a multiple of 4 (padding slots between leaves), so the
 // float32 tracer also keeps slots [4p, 4p + 4) as one SoA packet (TriPack4) and its watertight
-// closest/any-hit queries test 4 triangles per SSE pass when every primitive is visible to the
+// closest/any-hit queries test 4 triangles per pass (SSE, edge functions in SSE2 or AVX registers:
+// edge4.h) when every primitive is visible to the
 // query (the BLAS's bvh.uniform_vis & mask); results are the scalar test's (see test_pack).
 //
 // Closest hit: the smallest t with tmin < t < tmax over all primitives visible to the query mask
@@ -26,7 +27,7 @@
 // one Blas with global ids (base 0) and no top level.
 //
 // Member definitions elsewhere (included at the end): tracer_build.h (slot data, two-level
-// build), tracer_pack4.h (the SSE 4-triangle test), tracer_packet.h (coherent ray packets).
+// build), tracer_pack4.h (the 4-triangle test), tracer_packet.h (coherent ray packets).
 #pragma once
 
 #include <cstring>
@@ -39,6 +40,7 @@
 #include "edge4.h"
 #include "frustum.h"
 #include "offset.h"
+#include "pack_ray.h"
 #include "plane.h"
 #include "sphere.h"
 #include "threads.h"
@@ -275,45 +277,13 @@ private:
 #if RC_BVH_SSE
     // Watertight test of the 4 triangles of packet pk (float32), the scalar test's arithmetic lane
     // by lane: the same float operations in the same order (no contraction), the edge functions as
-    // differences of exact double products rounded once to float (two lanes per register), the
+    // differences of exact double products rounded once to float (edge4.h: 2 or 4 lanes per register), the
     // fast acceptance (every vertex conservatively in front of the origin) and, only when a lane
     // needs it, the delta_t bound; so every lane's hit/miss, t and barycentrics are the scalar
-    // test's. hit(t, id, b0, b1, b2, slot) returns true to stop.
-    struct PackRay {
-        __m128 ox, oy, oz, Sx, Sy, Sz, tmin;
-        int kx, ky, kz;
-        PackRay() = default;
-        explicit PackRay(const WatertightRay<float> &w, float tmin_)
-            : ox(_mm_set1_ps(w.ox)), oy(_mm_set1_ps(w.oy)), oz(_mm_set1_ps(w.oz)), Sx(_mm_set1_ps(w.Sx)),
-              Sy(_mm_set1_ps(w.Sy)), Sz(_mm_set1_ps(w.Sz)), tmin(_mm_set1_ps(tmin_)), kx(w.kx), ky(w.ky), kz(w.kz) {}
-        // From ray k of a shared-axes packet, whose sh rows hold WatertightRay's ox .. Sz.
-        template <int K>
-        PackRay(const Packet<K> &P, int k)
-            : ox(_mm_set1_ps(P.sh[0][k])), oy(_mm_set1_ps(P.sh[1][k])), oz(_mm_set1_ps(P.sh[2][k])),
-              Sx(_mm_set1_ps(P.sh[3][k])), Sy(_mm_set1_ps(P.sh[4][k])), Sz(_mm_set1_ps(P.sh[5][k])),
-              tmin(_mm_set1_ps(P.tmin[k])), kx(P.kx), ky(P.ky), kz(P.kz) {}
-    };
+    // test's. hit(t, id, b0, b1, b2, slot) returns true to stop. pr: the ray's PackRay (pack_ray.h).
     // Edge: Edge4Sse or Edge4Avx (edge4.h), for the caller's target (definition: tracer_pack4.h).
     template <typename Edge, typename Hit>
     RC_ALWAYS_INLINE bool test_pack(const Blas &B, size_t p, const PackRay &pr, float limit, Hit &&hit) const;
-
-    // The single-ray traversal of a BLAS whose primitives are all visible to the query, with
-    // leaf(edge, first, count) (an always-inline lambda that runs test_pack<decltype(edge)>)
-    // wrapped in a leaf function for the traversal's target: an AVX2 one with Edge4Avx for the
-    // 8-wide BVH, a baseline one with Edge4Sse for the 4-wide BVH (edge4.h).
-    // The wrapper is a call from the traversal loop, not inlined into it (stop 19 measured the
-    // inlined leaf 0.93-0.94x).
-    template <typename Leaf>
-    static bool traverse_packs(const Bvh &bvh, const RayPre<float> &r, unsigned mask, const float &limit, Leaf &leaf) {
-#if RC_BVH_AVX2
-        if (!bvh.wide8.empty()) {
-            auto leaf8 = [&](uint32_t first, unsigned count) RC_TARGET_AVX2 { return leaf(Edge4Avx{}, first, count); };
-            return bvh8_traverse<false>(bvh, r, mask, limit, leaf8);
-        }
-#endif
-        auto leaf4 = [&](uint32_t first, unsigned count) { return leaf(Edge4Sse{}, first, count); };
-        return bvh_traverse(bvh, r, mask, limit, leaf4);
-    }
 #endif
 
 #if RC_BVH_AVX2
@@ -336,34 +306,6 @@ private:
     uint32_t packet_scene(Packet<K> &P, const RayPre<Real> *pre, const WatertightRay<Real> *wr, unsigned mask,
                           Accept &accept) const;
 
-    // A ray's WatertightRay (three divisions) and, float32, its PackRay, built at the first leaf
-    // that needs them: a ray that reaches no leaf (most misses of an incoherent batch) never pays
-    // for them. The values are the constructors', whenever they are built.
-    struct LazyWatertight {
-        const Ray<Real> &ray;
-        WatertightRay<Real> wr;
-        bool have_wr = false;
-#if RC_BVH_SSE
-        PackRay pr;
-        bool have_pr = false;
-        const PackRay &pack(float tmin) {
-            if (!have_pr) {
-                pr = PackRay(watertight(), tmin);
-                have_pr = true;
-            }
-            return pr;
-        }
-#endif
-        explicit LazyWatertight(const Ray<Real> &r) : ray(r) {}
-        const WatertightRay<Real> &watertight() {
-            if (!have_wr) {
-                wr = WatertightRay<Real>(ray.o, ray.d);
-                have_wr = true;
-            }
-            return wr;
-        }
-    };
-
     // kTwo: the two-level traversal (a separate instantiation, so that the single-level one is
     // the same code as without the top level).
     template <TriangleTest TT>
@@ -375,7 +317,7 @@ private:
         HitRecord<Real> best;
         if (!ray.valid()) return best;
         const RayPre<Real> r(ray);
-        LazyWatertight lazy(ray);
+        LazyWatertight<Real> lazy(ray);
         Real limit = ray.tmax;
         auto accept = [&](Real t, int32_t id, Real b0, Real b1, Real b2, uint32_t slot = UINT32_MAX, uint32_t bi = 0) {
             if (t < best.t || (t == best.t && id < best.prim)) {
@@ -470,7 +412,7 @@ private:
         if (!ray.valid()) return false;
         const RayPre<Real> r(ray);
         if (planes_occlude(ray, mask)) return true;
-        LazyWatertight lazy(ray);
+        LazyWatertight<Real> lazy(ray);
         const Real limit = ray.tmax;
         auto visit = [&](size_t bi) {
             const Blas &B = *blases_[bi];
