@@ -9,7 +9,7 @@
 // to +5 % on incoherent batches; docs/benchmarks.md, stop 20). Edge4Avx::edge4 is plain `inline`,
 // not always_inline: GCC refuses to force an AVX2 function into test_pack's (baseline) body, but
 // inlines it once test_pack is inlined into an AVX2 caller (checked in the disassembly: vcvtps2pd
-// to %ymm registers in the 8-wide leaves).
+// to %ymm registers in the 8-wide leaves). watertight8.h's edge8 is Edge4Avx on each half.
 #pragma once
 
 #include "bvh.h"  // RC_BVH_SSE, RC_BVH_AVX2, RC_TARGET_AVX2, RC_ALWAYS_INLINE

@@ -17,6 +17,7 @@
 #pragma once
 
 #include "bvh.h"
+#include "edge4.h"  // Edge4Avx
 
 #if RC_BVH_AVX2
 namespace rc {
@@ -33,14 +34,13 @@ struct Watertight8Hit {
     __m256 t, b0, b1, b2;
 };
 
-// a*b - c*d per lane as exact double products rounded once to float (edge_function(float)).
+// a*b - c*d per lane as exact double products rounded once to float (edge_function(float)):
+// Edge4Avx::edge4 (edge4.h) on each 4-lane half.
 RC_TARGET_AVX2 RC_ALWAYS_INLINE __m256 edge8(__m256 a, __m256 b, __m256 c, __m256 d) {
-    const __m128 lo = _mm256_cvtpd_ps(
-        _mm256_sub_pd(_mm256_mul_pd(_mm256_cvtps_pd(_mm256_castps256_ps128(a)), _mm256_cvtps_pd(_mm256_castps256_ps128(b))),
-                      _mm256_mul_pd(_mm256_cvtps_pd(_mm256_castps256_ps128(c)), _mm256_cvtps_pd(_mm256_castps256_ps128(d)))));
-    const __m128 hi = _mm256_cvtpd_ps(
-        _mm256_sub_pd(_mm256_mul_pd(_mm256_cvtps_pd(_mm256_extractf128_ps(a, 1)), _mm256_cvtps_pd(_mm256_extractf128_ps(b, 1))),
-                      _mm256_mul_pd(_mm256_cvtps_pd(_mm256_extractf128_ps(c, 1)), _mm256_cvtps_pd(_mm256_extractf128_ps(d, 1)))));
+    const __m128 lo = Edge4Avx::edge4(_mm256_castps256_ps128(a), _mm256_castps256_ps128(b), _mm256_castps256_ps128(c),
+                                      _mm256_castps256_ps128(d));
+    const __m128 hi = Edge4Avx::edge4(_mm256_extractf128_ps(a, 1), _mm256_extractf128_ps(b, 1), _mm256_extractf128_ps(c, 1),
+                                      _mm256_extractf128_ps(d, 1));
     return _mm256_insertf128_ps(_mm256_castps128_ps256(lo), hi, 1);
 }
 
