@@ -11,7 +11,7 @@ child process, never from the path under test.
 
 The rays are chosen where a box test that culls too much shows: they hit a grid of axis-aligned
 squares exactly at shared edges and vertices (where the hit lies on the faces of flat leaf boxes),
-graze those faces at shallow angles, and start on them; plus random rays on a jittered mesh.
+graze those faces at shallow angles, and start on them; plus random rays on a mesh of random triangles.
 """
 import functools
 import json
@@ -75,7 +75,7 @@ def _grid_rays(floor, wall, seed=1):
     return o[keep], d[keep]
 
 
-def _jittered_mesh(seed=2):
+def _random_mesh(seed=2):
     rng = np.random.default_rng(seed)
     b = SceneBuilder()
     b.add_material(Material())
@@ -96,7 +96,7 @@ def _cases():
     o, d = _grid_rays(floor, wall)
     scene_j, floor_j, wall_j = _grid_scene(jitter=0.25, seed=3)
     oj, dj = _grid_rays(floor_j, wall_j, seed=4)
-    scene_m, om, dm = _jittered_mesh()
+    scene_m, om, dm = _random_mesh()
     return {"grid": (scene, o, d), "jittered grid": (scene_j, oj, dj), "mesh": (scene_m, om, dm)}
 
 
