@@ -351,11 +351,12 @@ bool Tracer<Real>::occluded_packet(const Ray<Real> *rays, unsigned mask, bool *o
 // rays[k] = ray_at(i + k) for k < n, one ray at a time. The empty asm statement on k keeps GCC from
 // vectorising the loop: GCC 12 -O3 turned the copy of 32 rays out of (N,3) arrays into a network of
 // shuffles and 8-byte stores, two rays per iteration and about 30 instructions per ray (perf
-// annotate, 5 % of the samples of an incoherent batch and 15 % of one whose rays miss the mesh).
-// Measured (in-process A/B, docs/benchmarks.md, stop 21): rays that miss the mesh +8 to 9 %,
-// incoherent +2 to 5 %, reflection +4 to 7 %.
+// annotate, 5 % of the samples of an incoherent batch and 15 % of one whose rays miss the mesh's
+// root box). Measured at 1k / 10k triangles (docs/benchmarks.md, stop 21), in-process and
+// cross-process A/B: root-box misses +8 to 9 % and +7 to 11 %, incoherent +2 to 6 % and +2 to 4 %,
+// reflection +4 to 7 % and +4 to 6 %.
 template <typename Real, typename RayAt>
-RC_ALWAYS_INLINE void load_rays(Ray<Real> *rays, RayAt &ray_at, size_t i, size_t n) {
+RC_ALWAYS_INLINE void copy_rays(Ray<Real> *rays, RayAt &ray_at, size_t i, size_t n) {
     for (size_t k = 0; k < n; ++k) {
         rays[k] = ray_at(i + k);
 #if defined(__GNUC__)
@@ -387,13 +388,13 @@ size_t packet_schedule(size_t b, size_t e, bool packets, RayAt &&ray_at, Packet 
         }
     };
     for (; packets && i + W <= e; i += W) {
-        load_rays(rays, ray_at, i, W);
+        copy_rays(rays, ray_at, i, W);
         if (packet(std::integral_constant<int, kWidePacket>(), rays, 0, i)) wide += W;
         else halves(W);
         group(rays, i, W);
     }
     for (; packets && i + K <= e; i += K) {
-        load_rays(rays, ray_at, i, K);
+        copy_rays(rays, ray_at, i, K);
         halves(K);
         group(rays, i, K);
     }
