@@ -209,6 +209,43 @@ class CppTracer:
         self._core.reorder = bool(on)
 
     @property
+    def root_cull(self) -> bool:
+        """``intersect``, ``intersect_ids`` and ``occluded`` test the rays they would trace one by
+        one against the scene's root box, 8 at a time, and answer those that miss it as misses
+        without a traversal (cpp/root_cull.h; default on; float32 tracers on AVX2 CPUs, scenes
+        without planes). Results are bit-identical either way; ``last_root_miss_rays`` says how
+        many rays the last query answered so."""
+        return bool(self._core.root_cull)
+
+    @root_cull.setter
+    def root_cull(self, on: bool) -> None:
+        self._core.root_cull = bool(on)
+
+    @property
+    def last_root_miss_rays(self) -> int:
+        """Rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` call answered as misses
+        of the root box without tracing them (``root_cull``)."""
+        return int(self._core.last_root_miss_rays)
+
+    @property
+    def replicas(self) -> bool:
+        """On more than one thread, each worker beyond the first traces with its own copy of
+        the tracer (cpp/replicas.h; default on) where the traversal data fits the L2 cache
+        (``bvh_info()["traversal_bytes"] <= bvh_info()["l2_bytes"]``), so that two cores do not
+        read one copy. The copies are made by the first call that uses them and kept
+        (``replica_count``). Results are bit-identical either way."""
+        return bool(self._core.replicas)
+
+    @replicas.setter
+    def replicas(self, on: bool) -> None:
+        self._core.replicas = bool(on)
+
+    @property
+    def replica_count(self) -> int:
+        """Copies of the tracer made so far for multi-threaded calls (``replicas``)."""
+        return int(self._core.replica_count)
+
+    @property
     def last_reordered_rays(self) -> int:
         """Rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` call traced in an order
         of its own (``reorder``; 0 where nothing was reordered)."""

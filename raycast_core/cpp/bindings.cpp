@@ -31,6 +31,14 @@
 //                                          rays given in image rows 4 rows at a time
 //                                          (ray_order.h; results identical either way);
 //                                          .last_reordered_rays (int): rays the last one reordered
+//   .root_cull (bool, read/write, default True): the three queries answer rays that miss the
+//                                          root box as misses without tracing them (root_cull.h;
+//                                          results identical either way);
+//                                          .last_root_miss_rays (int): how many the last one did
+//   .replicas (bool, read/write, default True): multi-threaded calls give each worker beyond the
+//                                          first its own copy of a tracer whose traversal data
+//                                          fits the L2 cache (replicas.h; results identical);
+//                                          .replica_count (int): copies made so far
 //   .shade(o, d, tmin, tmax, shadows, shadow_lights, reflection, refraction, max_depth)
 //        -> (radiance, hit, t, position, normal, object_id, material, counts dict)
 //   .render_tile(camera, x0, y0, x1, y1, samples, seed, filter_kind, filter_width, transparent,
@@ -57,6 +65,7 @@
 
 #include "camera_shading.h"
 #include "ray_order.h"
+#include "replicas.h"
 #include "shade.h"
 #include "threads.h"
 #include "tile.h"
@@ -117,12 +126,12 @@ public:
         auto prim = alloc<int32_t>(n, -1);
         auto obj = alloc<int32_t>(n, -1);
         auto mat = alloc<int32_t>(n, -1);
-        run_windows(r, [&](size_t count, auto idx, auto at, size_t &wide) {
-            return intersect_batch(*tracer_, 0, count, m, packets_, at,
+        run_windows(r, [&](const Tracer<Real> &tr, size_t count, auto idx, auto at, BatchStats &bs) {
+            return intersect_batch(tr, 0, count, m, packets_, at,
                                    [&](size_t j, const Ray<Real> &ray, const HitRecord<Real> &rec) {
                     if (rec.prim < 0) return;
                     const size_t i = idx(j);
-                    const SurfaceHit<Real> h = tracer_->surface(ray, rec);
+                    const SurfaceHit<Real> h = tr.surface(ray, rec);
                     if (!h.finite()) return;                // overflowed record: a miss
                     t[i] = rec.t;
                     prim[i] = rec.prim;
@@ -136,7 +145,7 @@ public:
                         ng[3 * i + k] = h.ng[k];
                         ns[3 * i + k] = h.ns[k];
                     }
-                }, &wide);
+                }, &bs, root_cull_);
         });
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}), to_numpy(obj, {n}), to_numpy(mat, {n}),
                               to_numpy(bary, {n, 2}), to_numpy(pos, {n, 3}), to_numpy(perr, {n, 3}),
@@ -149,13 +158,13 @@ public:
         const size_t n = r.n;
         auto t = alloc<Real>(n, std::numeric_limits<Real>::infinity());
         auto prim = alloc<int32_t>(n, -1);
-        run_windows(r, [&](size_t count, auto idx, auto at, size_t &wide) {
-            return intersect_batch(*tracer_, 0, count, m, packets_, at,
+        run_windows(r, [&](const Tracer<Real> &tr, size_t count, auto idx, auto at, BatchStats &bs) {
+            return intersect_batch(tr, 0, count, m, packets_, at,
                                    [&](size_t j, const Ray<Real> &, const HitRecord<Real> &rec) {
                 const size_t i = idx(j);
                 t[i] = rec.t;  // +inf on a miss
                 prim[i] = rec.prim;
-            }, &wide);
+            }, &bs, root_cull_);
         });
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}));
     }
@@ -165,9 +174,9 @@ public:
         const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
         const unsigned m = check_mask(mask);
         auto out = alloc<bool>(r.n, false);
-        run_windows(r, [&](size_t count, auto idx, auto at, size_t &wide) {
+        run_windows(r, [&](const Tracer<Real> &tr, size_t count, auto idx, auto at, BatchStats &bs) {
             bool hit[kOrderWindow];  // count <= kOrderWindow (order_chunk)
-            const size_t np = occluded_batch(*tracer_, 0, count, m, packets_, at, hit, &wide);
+            const size_t np = occluded_batch(tr, 0, count, m, packets_, at, hit, &bs, root_cull_);
             for (size_t j = 0; j < count; ++j) out[idx(j)] = hit[j];
             return np;
         });
@@ -188,11 +197,12 @@ public:
         auto mat = alloc<int32_t>(n, -1);
         std::vector<RayCounts> counts(size_t(parallel_workers(n, threads_)));
         std::vector<size_t> np(counts.size(), 0);
+        const WorkerViews<Real> v = views();
         {
             ReleaseGil release;
             parallel_for(n, threads_, [&](size_t b, size_t e, int w) {
                 // Camera rays in packets where they apply (the same hits as ray by ray).
-                np[size_t(w)] += shade_camera_rays(*tracer_, *shader_, b, e, packets_, plan, counts[size_t(w)],
+                np[size_t(w)] += shade_camera_rays(v.tracer(w), v.shader(w), b, e, packets_, plan, counts[size_t(w)],
                                                    [&](size_t i) { return ray_at(r, i); },
                                                    [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
                     for (int k = 0; k < 3; ++k) rad[3 * i + k] = float(L[k]);
@@ -224,9 +234,10 @@ public:
         job.plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth);
         const size_t P = job.tile.pixels();
         TileBuffers b(P);
+        const WorkerViews<Real> v = views();
         {
             ReleaseGil release;
-            rc::render_tile(*tracer_, *shader_, cam, job, threads_, packets_, b.out);
+            rc::render_tile(v, cam, job, threads_, packets_, b.out);
         }
         last_packet_rays_ = b.out.packet_rays;
         const size_t h = size_t(job.tile.height()), w = size_t(job.tile.width());
@@ -248,9 +259,10 @@ public:
         const FramePasses f = check_frame_passes(job.width, job.height, combined, depth, normal, object_index,
                                                  object_id, material, pass_index, objects_);
         TileBuffers b(job.tile.pixels());
+        const WorkerViews<Real> v = views();
         {
             ReleaseGil release;
-            rc::render_tile(*tracer_, *shader_, cam, job, threads_, packets_, b.out);
+            rc::render_tile(v, cam, job, threads_, packets_, b.out);
             write_tile_passes(job.tile, b.out, f, float(background_depth));
         }
         last_packet_rays_ = b.out.packet_rays;
@@ -293,6 +305,7 @@ public:
         d["traversal_bytes"] = bytes;
         d["prefetch_blas"] = prefetching;
         d["l2_bytes"] = l2_cache_bytes();  // the threshold set_traversal_bytes compares against
+        d["memory_bytes"] = t.memory_bytes();  // every array of the tracer: what a replica copies
         return d;
     }
 
@@ -306,18 +319,30 @@ public:
     void set_packets(bool p) { packets_ = p; }
     bool reorder() const { return reorder_; }
     void set_reorder(bool p) { reorder_ = p; }
+    bool root_cull() const { return root_cull_; }
+    void set_root_cull(bool p) { root_cull_ = p; }
+    size_t last_root_miss_rays() const { return last_root_miss_rays_; }
+    bool replicas() const { return replicas_on_; }
+    void set_replicas(bool p) { replicas_on_ = p; }
+    size_t replica_count() { return replicas_.copies(); }
     size_t last_packet_rays() const { return last_packet_rays_; }
     size_t last_reordered_rays() const { return last_reordered_rays_; }
     size_t last_wide_packet_rays() const { return last_wide_packet_rays_; }
 
 private:
+    // The tracer and shader of each worker a call on threads_ threads may use (replicas.h);
+    // called with the GIL held, before it is released.
+    WorkerViews<Real> views() {
+        return replicas_.views(*tracer_, *shader_, resolve_threads(threads_), replicas_on_);
+    }
     template <typename Batch>
     void run_windows(const RayArrays<Real> &r, Batch &&batch) {
-        size_t stats[3];
-        ::run_windows(*tracer_, r, threads_, packets_, reorder_, batch, stats);
+        size_t stats[4];
+        ::run_windows(views(), r, threads_, packets_, reorder_, batch, stats);
         last_packet_rays_ = stats[0];
         last_reordered_rays_ = stats[1];
         last_wide_packet_rays_ = stats[2];
+        last_root_miss_rays_ = stats[3];
     }
     EffectPlanC check_plan(bool shadows, const AnyArray &shadow_lights, bool reflection, bool refraction,
                            int max_depth) const {
@@ -349,6 +374,8 @@ private:
     }
     std::unique_ptr<Tracer<Real>> tracer_;
     std::unique_ptr<Shader<Real>> shader_;
+    Replicas<Real> replicas_;      // per-worker copies of a small tracer (replicas.h)
+    bool replicas_on_ = true;
     int threads_ = 0;
     size_t objects_ = 0;           // objects of the scene (render_tile_into's pass_index has one each)
     bool packets_ = true;          // coherent packets in intersect / intersect_ids / occluded / shade
@@ -356,6 +383,8 @@ private:
     size_t last_packet_rays_ = 0;  // rays the last of those calls traced in packets
     size_t last_wide_packet_rays_ = 0;  // of them, in kWidePacket packets (the three queries only)
     size_t last_reordered_rays_ = 0;  // rays the last of those three queries traced reordered
+    bool root_cull_ = true;           // those three queries test rays against the root box first
+    size_t last_root_miss_rays_ = 0;  // rays the last of them answered as root-box misses
 };
 
 template <typename Real>
@@ -405,6 +434,10 @@ void bind_tracer(nb::module_ &m, const char *name) {
         .def_prop_rw("threads", &PyTracer<Real>::threads, &PyTracer<Real>::set_threads)
         .def_prop_rw("packets", &PyTracer<Real>::packets, &PyTracer<Real>::set_packets)
         .def_prop_rw("reorder", &PyTracer<Real>::reorder, &PyTracer<Real>::set_reorder)
+        .def_prop_rw("root_cull", &PyTracer<Real>::root_cull, &PyTracer<Real>::set_root_cull)
+        .def_prop_ro("last_root_miss_rays", &PyTracer<Real>::last_root_miss_rays)
+        .def_prop_rw("replicas", &PyTracer<Real>::replicas, &PyTracer<Real>::set_replicas)
+        .def_prop_ro("replica_count", &PyTracer<Real>::replica_count)
         .def_prop_ro("last_packet_rays", &PyTracer<Real>::last_packet_rays)
         .def_prop_ro("last_reordered_rays", &PyTracer<Real>::last_reordered_rays)
         .def_prop_ro("last_wide_packet_rays", &PyTracer<Real>::last_wide_packet_rays);

@@ -1,13 +1,13 @@
 // bindings_batch.h - the parallel loop of the ray queries (intersect, intersect_ids, occluded):
 // included by bindings.cpp after bindings_gil.h and bindings_arrays.h.
 //
-// run_windows(tracer, r, threads, packets, reorder, batch, stats): parallel_for over r's rays in
+// run_windows(views, r, threads, packets, reorder, batch, stats): parallel_for over r's rays in
 // windows (ray_order.h: order_chunk rays where the windows may be reordered, order_pays, else
-// kChunk; at most kOrderWindow either way), with the GIL released; batch(count, idx, at, wide)
-// traces one window (position j < count: ray at(j) of index idx(j), in coherent order where
-// ray_order.h applies), returns the rays it traced in packets and adds those in kWidePacket
-// packets to `wide` (size_t &, the worker's). stats: {rays in packets, rays reordered, rays in
-// wide packets}, summed over the windows.
+// kChunk; at most kOrderWindow either way), with the GIL released; batch(tracer, count, idx, at,
+// stats) traces one window (position j < count: ray at(j) of index idx(j), in coherent order
+// where ray_order.h applies) with the worker's tracer (views.tracer(w), replicas.h), returns the
+// rays it traced in packets and adds to `stats` (BatchStats &, the worker's). stats: {rays in
+// packets, rays reordered, rays in wide packets, root-box misses}, summed over the windows.
 // ray_order_permutation(o, d, tmin, tmax, extent, b, e) -> (e-b,) int64 ray indices or None: the
 // order coherent_order gives the window [b, e) of a float32 batch (for tests).
 #pragma once
@@ -18,28 +18,31 @@ namespace {
 static_assert(kChunk <= kOrderWindow, "a window is a chunk of kChunk or order_chunk <= kOrderWindow rays");
 
 template <typename Real, typename Batch>
-void run_windows(const Tracer<Real> &tracer, const RayArrays<Real> &r, int threads, bool packets, bool reorder,
-                 Batch &&batch, size_t (&stats)[3]) {
+void run_windows(const WorkerViews<Real> &views, const RayArrays<Real> &r, int threads, bool packets,
+                 bool reorder, Batch &&batch, size_t (&stats)[4]) {
+    const Tracer<Real> &tracer = views.tracer(0);
     const size_t order = reorder && packets && tracer.packets_apply() && order_pays(tracer) ? order_chunk(r.n, threads) : 0;
     reorder = order > 0;
     const size_t chunk = reorder ? order : kChunk;
     const size_t W = size_t(parallel_workers(r.n, threads, chunk));
-    std::vector<size_t> in_packets(W, 0), reordered(W, 0), in_wide(W, 0);
+    std::vector<size_t> in_packets(W, 0), reordered(W, 0);
+    std::vector<BatchStats> batch_stats(W);
     {
         ReleaseGil release;
         parallel_for(r.n, threads, [&](size_t b, size_t e, int w) {
-            size_t &wide = in_wide[size_t(w)];
+            BatchStats &bs = batch_stats[size_t(w)];
             in_packets[size_t(w)] += in_coherent_order(tracer, b, e, r.n, reorder, [&](size_t i) { return ray_at(r, i); },
                                                        reordered[size_t(w)], [&](size_t count, auto idx, auto at) {
-                                                           return batch(count, idx, at, wide);
+                                                           return batch(views.tracer(w), count, idx, at, bs);
                                                        });
         }, chunk);
     }
-    stats[0] = stats[1] = stats[2] = 0;
+    for (size_t &x : stats) x = 0;
     for (size_t w = 0; w < W; ++w) {
         stats[0] += in_packets[w];
         stats[1] += reordered[w];
-        stats[2] += in_wide[w];
+        stats[2] += batch_stats[w].wide;
+        stats[3] += batch_stats[w].root_misses;
     }
 }
 

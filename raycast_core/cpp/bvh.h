@@ -133,6 +133,11 @@ struct Bvh {
     bool prefetch = false;
     size_t traversal_bytes = 0;
     void set_traversal_bytes(size_t leaf_bytes);  // after the collapse; leaf_bytes: 0 for a top level
+    // Bytes its arrays hold (capacity), for Tracer::memory_bytes.
+    size_t memory_bytes() const {
+        return nodes.capacity() * sizeof(BvhNode) + wide.capacity() * sizeof(Bvh4Node) +
+               wide8.capacity() * sizeof(Bvh8Node) + order.capacity() * sizeof(uint32_t);
+    }
 };
 
 // One prefetch into all cache levels. An asm statement, not _mm_prefetch: with _mm_prefetch in the

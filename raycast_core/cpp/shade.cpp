@@ -45,7 +45,7 @@ Vec3<Real> reflect_dir(const Vec3<Real> &d, const Vec3<Real> &nsf, const Vec3<Re
 }  // namespace
 
 template <typename Real>
-Shader<Real>::Shader(const Tracer<Real> &tracer, const ShadeView &v) : tracer_(tracer) {
+Shader<Real>::Shader(const Tracer<Real> &tracer, const ShadeView &v) : tracer_(&tracer) {
     materials_.resize(v.M);
     for (size_t i = 0; i < v.M; ++i) {
         MaterialC<Real> &m = materials_[i];
@@ -168,7 +168,7 @@ typename Shader<Real>::Facing Shader<Real>::facing(const Vec3<Real> &d, const Su
 template <typename Real>
 Vec3<Real> Shader<Real>::shadow_origin(const SurfaceHit<Real> &h, const Vec3<Real> &ngf,
                                        const EffectPlanC &plan) const {
-    const TracerOptions &opt = tracer_.options();
+    const TracerOptions &opt = tracer_->options();
     return plan.shadows ? offset_ray_origin(h.p, h.p_err, ngf, ngf, opt.offset, Real(opt.fixed_epsilon)) : h.p;
 }
 
@@ -230,7 +230,7 @@ Vec3<Real> Shader<Real>::direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, 
             int n = 0, traced = 0;
             auto flush = [&]() {
                 counts.shadow += uint64_t(traced);
-                counts.shadow_in_packets += occluded_batch(tracer_, 0, size_t(traced), kVisShadow, true,
+                counts.shadow_in_packets += occluded_batch(*tracer_, 0, size_t(traced), kVisShadow, true,
                                                            [&](size_t k) { return rays[k]; }, occluded);
                 for (int k = 0, r = 0; k < n; ++k)
                     if (!(buf[k].traced && occluded[r++])) add(buf[k]);
@@ -266,7 +266,7 @@ Vec3<Real> Shader<Real>::direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, 
                     Ray<Real> sr;
                     if (shadow_ray(origin, s.wi, sun ? nullptr : &s.q, sr)) {
                         ++counts.shadow;
-                        if (tracer_.occluded(sr, kVisShadow)) continue;
+                        if (tracer_->occluded(sr, kVisShadow)) continue;
                     }
                 }
                 add(s);
@@ -279,14 +279,14 @@ Vec3<Real> Shader<Real>::direct(const SurfaceHit<Real> &h, const Vec3<Real> &d, 
 template <typename Real>
 Vec3<Real> Shader<Real>::li(const Ray<Real> &ray, int depth, unsigned mask, const EffectPlanC &plan,
                             RayCounts &counts, FirstHit<Real> *first) const {
-    return li_hit(ray, tracer_.intersect(ray, mask), depth, plan, counts, first);
+    return li_hit(ray, tracer_->intersect(ray, mask), depth, plan, counts, first);
 }
 
 template <typename Real>
 Vec3<Real> Shader<Real>::li_hit(const Ray<Real> &ray, const HitRecord<Real> &rec, int depth, const EffectPlanC &plan,
                                 RayCounts &counts, FirstHit<Real> *first) const {
     if (rec.prim < 0) return world_;
-    const SurfaceHit<Real> h = tracer_.surface(ray, rec);
+    const SurfaceHit<Real> h = tracer_->surface(ray, rec);
     if (!h.finite()) return world_;                // overflowed record: a miss, as in intersect
     return li_surface(ray, rec, h, depth, plan, counts, first, nullptr, nullptr);
 }
@@ -338,7 +338,7 @@ int Shader<Real>::secondary_rays(const Ray<Real> &ray, const SurfaceHit<Real> &h
     if (m.kind == kMatDiffuse || depth + 1 > plan.max_depth) return 0;
     const Vec3<Real> &d = ray.d;
     const Vec3<Real> &ngf = f.ngf, &nsf = f.nsf;
-    const TracerOptions &opt = tracer_.options();
+    const TracerOptions &opt = tracer_->options();
     const Real eps = Real(opt.fixed_epsilon);
     int n = 0;
     // side: the direction whose sign against ngf picks the offset side (refraction: always -ngf).

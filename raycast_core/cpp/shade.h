@@ -130,6 +130,13 @@ template <typename Real>
 class Shader {
 public:
     Shader(const Tracer<Real> &tracer, const ShadeView &view);
+    // This shader for another tracer of the same scene (a replica, replicas.h): the same
+    // materials, lights and world, its queries traced by `tracer`.
+    Shader rebound(const Tracer<Real> &tracer) const {
+        Shader s(*this);
+        s.tracer_ = &tracer;
+        return s;
+    }
 
     // Radiance along `ray` (a camera ray when depth == 0); fills *first when given.
     Vec3<Real> li(const Ray<Real> &ray, int depth, unsigned mask, const EffectPlanC &plan, RayCounts &counts,
@@ -189,7 +196,7 @@ private:
                       const Vec3<Real> &ngf, LightSample<Real> &s) const;
     bool shadow_ray(const Vec3<Real> &o, const Vec3<Real> &wi, const Vec3<Real> *q, Ray<Real> &ray) const;
 
-    const Tracer<Real> &tracer_;
+    const Tracer<Real> *tracer_;
     std::vector<MaterialC<Real>> materials_;
     std::vector<LightC<Real>> lights_;
     Vec3<Real> world_;

@@ -2,7 +2,8 @@
 // (camera_rays.h), tracing and Whitted shading (shade.h), reconstruction (film.h). The C++ path of
 // raycast_core/renderer.py for the perspective and orthographic cameras.
 //
-// In:  the tracer and its shader, a CameraFrame, a TileJob (tile rectangle, image size, samples
+// In:  the tracer and shader of each worker (replicas.h Views: one copy per core for small
+//      scenes, results the same), a CameraFrame, a TileJob (tile rectangle, image size, samples
 // per pixel n, seed, filter, transparent film, effect plan), the worker count. Out: TileOutput, per
 // tile pixel (row-major): RGBA float32, and the pixel-centre data passes (hit, position float64,
 // face-forwarded shading normal float32, object, material); ray counts; seconds per stage.
@@ -33,6 +34,7 @@
 #include "camera_rays.h"
 #include "camera_shading.h"
 #include "film.h"
+#include "replicas.h"
 #include "sampler.h"
 #include "threads.h"
 
@@ -118,7 +120,7 @@ inline std::pair<int64_t, int64_t> packet_block(int n) {
 }
 
 template <typename Real>
-void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const CameraFrame &cam, const TileJob &job,
+void render_tile(const WorkerViews<Real> &views, const CameraFrame &cam, const TileJob &job,
                  int threads, bool packets, TileOutput &out) {
     using clock = std::chrono::steady_clock;
     const PixelRect &tile = job.tile;
@@ -185,7 +187,7 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
     // Shades the rays at trace positions [b, e) of `rays` (item = at(position)): sink(item,
     // radiance, first hit).
     auto shade = [&](const RayBuffer<Real> &rays, auto &&at, size_t b, size_t e, int w, auto &&sink) {
-        np[size_t(w)] += shade_camera_rays(tracer, shader, b, e, packets, plan, counts[size_t(w)],
+        np[size_t(w)] += shade_camera_rays(views.tracer(w), views.shader(w), b, e, packets, plan, counts[size_t(w)],
                                            [&](size_t j) { return rays.at(at(j)); },
                                            [&](size_t j, const Vec3<Real> &L, const FirstHit<Real> &fh) {
                                                sink(at(j), L, fh);
@@ -195,6 +197,7 @@ void render_tile(const Tracer<Real> &tracer, const Shader<Real> &shader, const C
     // the data passes only.
     auto data_passes = [&](size_t b, size_t e, int w) {
         counts[size_t(w)].camera += e - b;
+        const Tracer<Real> &tracer = views.tracer(w);
         np[size_t(w)] += intersect_batch(tracer, b, e, kVisCamera, packets,
                                          [&](size_t j) { return centre.at(centre_at(j)); },
                                          [&](size_t j, const Ray<Real> &ray, const HitRecord<Real> &rec) {

@@ -171,6 +171,20 @@ public:
     }
 
     const TracerOptions &options() const { return opt_; }
+
+    // What the single-ray traversals read (Bvh::traversal_bytes), summed over the BLASes and the
+    // top level.
+    size_t traversal_bytes() const {
+        size_t bytes = tlas_.traversal_bytes;
+        for (const auto &b : blases_) bytes += b->bvh.traversal_bytes;
+        return bytes;
+    }
+    // A copy of this tracer that shares no memory with it: every member by value and every BLAS
+    // deep-copied, its leaf_data pointing into the copy's own arrays (replicas.h: one per worker
+    // of a multi-threaded call). Answers every query bit for bit as this one does.
+    std::unique_ptr<Tracer> replica() const;
+    // Bytes its arrays hold (capacity), BLASes and top level included: what a replica copies.
+    size_t memory_bytes() const;
     const Bvh &bvh() const { return blases_[0]->bvh; }  // single-level tracers: the BVH
     bool two_level() const { return two_level_; }
     const Bvh &tlas() const { return tlas_; }
@@ -202,6 +216,10 @@ public:
     template <int K> bool occluded_packet(const Ray<Real> *rays, unsigned mask, bool *out) const;
     // Whether the packet path can apply at all (float32, watertight test, 8-wide BVHs: AVX2).
     bool packets_apply() const;
+    // Rays of rays[0, n) (n a multiple of 8, at most 32) that certainly hit nothing: they miss
+    // the root box of the BVH and the scene has no planes. Bit k: rays[k]. 0 where the test does
+    // not apply (root_cull.h).
+    uint32_t root_misses(const Ray<Real> *rays, size_t n) const;
     float packet_extent() const;  // where it does, the root box's largest side (make_packet's), else 0
 
     // Whether a hit (rec.prim >= 0) is on a triangle (not an analytic sphere or plane).
@@ -246,6 +264,11 @@ public:
     }
 
 private:
+    // Every member by value; the BLASes (shared_ptr) stay shared: only replica() uses it.
+    Tracer(const Tracer &) = default;
+    Tracer &operator=(const Tracer &) = delete;
+    // Points B.bvh.leaf_data (what prefetch_children prefetches) at B's own packets or slot data.
+    static void point_leaf_data(Blas &B);
     Vec3<Real> vertex(size_t tri, int corner) const {
         return load3<Real>(&pos_[3 * size_t(tris_[3 * tri + size_t(corner)])]);
     }
@@ -490,3 +513,4 @@ private:
 #include "tracer_build.h"
 #include "tracer_pack4.h"
 #include "tracer_packet.h"
+#include "root_cull.h"

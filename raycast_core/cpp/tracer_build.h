@@ -89,22 +89,54 @@ void Tracer<Real>::build_blas(Blas &B, const std::vector<BBoxD> &boxes, const st
         }
     }
 #endif
-    // What the traversal prefetches for a leaf (bvh.h prefetch_children): float32, the packets,
-    // which the watertight test reads when every primitive is visible to the query (the common
-    // case; the Moeller-Trumbore test, mixed visibility and sphere slots read slot_geom instead,
-    // and for them the prefetch is wasted); float64, the slot geometry.
+    point_leaf_data(B);
+    bvh.set_traversal_bytes(nslot * bvh.leaf_slot_bytes);
+}
+
+// What the traversal prefetches for a leaf (bvh.h prefetch_children): float32, the packets,
+// which the watertight test reads when every primitive is visible to the query (the common
+// case; the Moeller-Trumbore test, mixed visibility and sphere slots read slot_geom instead,
+// and for them the prefetch is wasted); float64, the slot geometry.
+template <typename Real>
+void Tracer<Real>::point_leaf_data(Blas &B) {
+    Bvh &bvh = B.bvh;
 #if RC_BVH_SSE
     if constexpr (std::is_same_v<Real, float>) {
         bvh.leaf_data = reinterpret_cast<const char *>(B.packs.data());
         bvh.leaf_slot_bytes = uint32_t(sizeof(TriPack4) / 4);
         bvh.leaf_slot_group = 4;
-    } else
-#endif
-    {
-        bvh.leaf_data = reinterpret_cast<const char *>(B.slot_geom.data());
-        bvh.leaf_slot_bytes = uint32_t(9 * sizeof(Real));
+        return;
     }
-    bvh.set_traversal_bytes(nslot * bvh.leaf_slot_bytes);
+#endif
+    bvh.leaf_data = reinterpret_cast<const char *>(B.slot_geom.data());
+    bvh.leaf_slot_bytes = uint32_t(9 * sizeof(Real));
+}
+
+template <typename Real>
+size_t Tracer<Real>::memory_bytes() const {
+    auto bytes = [](const auto &v) { return v.capacity() * sizeof(v[0]); };
+    size_t n = bytes(pos_) + bytes(tris_) + bytes(cn_) + bytes(material_) + bytes(object_) + bytes(vis_) +
+               bytes(sc_) + bytes(sr_) + bytes(pq_) + bytes(pn_) + bytes(pD_) + bytes(blases_) + bytes(blas_base_) +
+               bytes(blas_vis_) + tlas_.memory_bytes() + bytes(tlas_ids_);
+    for (const auto &b : blases_) {
+        n += sizeof(Blas) + b->bvh.memory_bytes() + bytes(b->slot_geom) + bytes(b->slot_id) + bytes(b->slot_vis) +
+             bytes(b->key);
+#if RC_BVH_SSE
+        n += bytes(b->packs);
+#endif
+    }
+    return n;
+}
+
+template <typename Real>
+std::unique_ptr<Tracer<Real>> Tracer<Real>::replica() const {
+    std::unique_ptr<Tracer> r(new Tracer(*this));
+    for (auto &b : r->blases_) {
+        auto copy = std::make_shared<Blas>(*b);
+        point_leaf_data(*copy);
+        b = std::move(copy);
+    }
+    return r;
 }
 
 template <typename Real>

@@ -365,37 +365,60 @@ RC_ALWAYS_INLINE void copy_rays(Ray<Real> *rays, RayAt &ray_at, size_t i, size_t
     }
 }
 
+// What a batch loop counts besides the rays it traced in packets (statistics: the answers do not
+// depend on them).
+struct BatchStats {
+    size_t wide = 0;         // rays traced in kWidePacket packets
+    size_t root_misses = 0;  // rays answered as misses without a traversal (Tracer::root_misses)
+};
+
 // The schedule both batch loops below share: rays [b, e) are loaded kWidePacket at a time
 // (ray_at(i) -> Ray<Real>) and tried as one wide packet, then each kPacket half as its own
 // packet, then ray by ray; whole kPacket groups after the last wide one start at the halves; the
-// rest, and every ray without `packets`, go ray by ray. In the callbacks, rays[j] is the ray of
-// batch index i: packet(std::integral_constant<int, K>, rays, j, i) traces rays [j, j + K) as one
-// packet, or returns false having written nothing where the packet path does not take them;
-// single(rays, j, i) traces ray j alone; group(rays, i, n) runs after each loaded group of n rays
-// (batch indices i ..). Returns the rays traced in packets and adds those traced in wide packets
-// to *in_wide where given (statistics; the answers do not depend on them).
-template <typename Real, typename RayAt, typename Packet, typename Single, typename Group>
-size_t packet_schedule(size_t b, size_t e, bool packets, RayAt &&ray_at, Packet &&packet, Single &&single,
-                       Group &&group, size_t *in_wide) {
+// rest, and every ray without `packets`, go ray by ray. Rays that go ray by ray in a group of
+// kPacket or more are first tested 8 at a time against the root box where root_cull
+// (Tracer::root_misses, root_cull.h): those that miss it are answered as misses. Measured at
+// 1k / 10k / 100k triangles, 1 thread, in-process A/B (docs/benchmarks.md, stop 22): incoherent
+// rays (52 % of them miss the root box) +10 / +7 / +5 %, rays that all miss it 2.8 to 3.6x,
+// reflection and shadow batches (in packets) within 1 %.
+// In the callbacks, rays[j] is the ray of batch index i: packet(std::integral_constant<int, K>,
+// rays, j, i) traces rays [j, j + K) as one packet, or returns false having written nothing
+// where the packet path does not take them; single(rays, j, i) traces ray j alone; miss(rays, j,
+// i) answers ray j as a miss; group(rays, i, n) runs after each loaded group of n rays (batch
+// indices i ..). Returns the rays traced in packets and adds to *stats where given.
+template <typename Real, typename RayAt, typename Packet, typename Single, typename Miss, typename Group>
+size_t packet_schedule(const Tracer<Real> &tr, size_t b, size_t e, bool packets, bool root_cull, RayAt &&ray_at,
+                       Packet &&packet, Single &&single, Miss &&miss, Group &&group, BatchStats *stats) {
     constexpr size_t W = size_t(kWidePacket), K = size_t(kPacket);
+    static_assert(K % 8 == 0 && W <= 32, "root_misses takes groups of 8 rays, at most 32");
     Ray<Real> rays[W];
-    size_t i = b, in_packets = 0, wide = 0;
+    size_t i = b, in_packets = 0, wide = 0, culled_rays = 0;
+    // Rays [h, h + n) of the group one by one, those that miss the root box answered as misses.
+    auto singles = [&](size_t h, size_t n) {
+        const uint32_t culled = root_cull ? tr.root_misses(rays + h, n) : 0;
+        culled_rays += popcount32(culled);
+        for (size_t k = h; k < h + n; ++k) {
+            if (culled >> (k - h) & 1u) miss(rays, k, i + k);
+            else single(rays, k, i + k);
+        }
+    };
     auto halves = [&](size_t n) {
         for (size_t h = 0; h < n; h += K) {
             if (packet(std::integral_constant<int, kPacket>(), rays, h, i + h)) in_packets += K;
-            else
-                for (size_t k = h; k < h + K; ++k) single(rays, k, i + k);
+            else singles(h, K);
         }
     };
-    for (; packets && i + W <= e; i += W) {
+    for (; i + W <= e; i += W) {
         copy_rays(rays, ray_at, i, W);
-        if (packet(std::integral_constant<int, kWidePacket>(), rays, 0, i)) wide += W;
+        if (!packets) singles(0, W);
+        else if (packet(std::integral_constant<int, kWidePacket>(), rays, 0, i)) wide += W;
         else halves(W);
         group(rays, i, W);
     }
-    for (; packets && i + K <= e; i += K) {
+    for (; i + K <= e; i += K) {
         copy_rays(rays, ray_at, i, K);
-        halves(K);
+        if (packets) halves(K);
+        else singles(0, K);
         group(rays, i, K);
     }
     for (; i < e; ++i) {
@@ -403,41 +426,46 @@ size_t packet_schedule(size_t b, size_t e, bool packets, RayAt &&ray_at, Packet 
         single(rays, 0, i);
         group(rays, i, 1);
     }
-    if (in_wide) *in_wide += wide;
+    if (stats) {
+        stats->wide += wide;
+        stats->root_misses += culled_rays;
+    }
     return in_packets + wide;
 }
 
 // Closest hits of rays [b, e): ray_at(i) -> Ray<Real>; f(i, ray, rec) for every ray, in index
-// order, traced by packet_schedule. Returns the rays traced in packets and adds those traced in
-// wide packets to *in_wide where given.
+// order, traced by packet_schedule. Returns the rays traced in packets and adds to *stats where
+// given; root_cull: packet_schedule's root-box test (results are the same without it).
 template <typename Real, typename RayAt, typename F>
 size_t intersect_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask, bool packets, RayAt &&ray_at, F &&f,
-                       size_t *in_wide = nullptr) {
+                       BatchStats *stats = nullptr, bool root_cull = true) {
     HitRecord<Real> recs[kWidePacket];
     return packet_schedule<Real>(
-        b, e, packets, ray_at,
+        tr, b, e, packets, root_cull, ray_at,
         [&](auto kc, const Ray<Real> *rays, size_t j, size_t) {
             return tr.template intersect_packet<decltype(kc)::value>(rays + j, mask, recs + j);
         },
         [&](const Ray<Real> *rays, size_t j, size_t) { recs[j] = tr.intersect(rays[j], mask); },
+        [&](const Ray<Real> *, size_t j, size_t) { recs[j] = HitRecord<Real>(); },
         [&](const Ray<Real> *rays, size_t i, size_t n) {
             for (size_t k = 0; k < n; ++k) f(i + k, rays[k], recs[k]);
         },
-        in_wide);
+        stats);
 }
 
 // Occlusion of rays [b, e) into out[i], traced by packet_schedule; returns the rays traced in
-// packets (and adds those in wide packets to *in_wide where given).
+// packets and adds to *stats where given (root_cull as in intersect_batch).
 template <typename Real, typename RayAt>
 size_t occluded_batch(const Tracer<Real> &tr, size_t b, size_t e, unsigned mask, bool packets, RayAt &&ray_at, bool *out,
-                      size_t *in_wide = nullptr) {
+                      BatchStats *stats = nullptr, bool root_cull = true) {
     return packet_schedule<Real>(
-        b, e, packets, ray_at,
+        tr, b, e, packets, root_cull, ray_at,
         [&](auto kc, const Ray<Real> *rays, size_t j, size_t i) {
             return tr.template occluded_packet<decltype(kc)::value>(rays + j, mask, out + i);
         },
         [&](const Ray<Real> *rays, size_t j, size_t i) { out[i] = tr.occluded(rays[j], mask); },
-        [](const Ray<Real> *, size_t, size_t) {}, in_wide);
+        [&](const Ray<Real> *, size_t, size_t i) { out[i] = false; },
+        [](const Ray<Real> *, size_t, size_t) {}, stats);
 }
 
 }  // namespace rc
