@@ -28,33 +28,10 @@
 namespace rc {
 
 #if RC_BVH_AVX2
-static_assert(sizeof(Ray<float>) == 32, "root_misses loads a float32 ray as one AVX register");
-
-// Transposes 8 rays (rows: ox oy oz dx dy dz tmin tmax) into 8 registers of one component each.
-RC_TARGET_AVX2 inline void transpose_rays8(const Ray<float> *rays, __m256 c[8]) {
-    const float *p = &rays[0].o.x;
-    __m256 r[8], t[8], s[8];
-    for (int k = 0; k < 8; ++k) r[k] = _mm256_loadu_ps(p + 8 * k);
-    for (int k = 0; k < 8; k += 2) {
-        t[k] = _mm256_unpacklo_ps(r[k], r[k + 1]);
-        t[k + 1] = _mm256_unpackhi_ps(r[k], r[k + 1]);
-    }
-    for (int k = 0; k < 8; k += 4) {
-        s[k] = _mm256_shuffle_ps(t[k], t[k + 2], 0x44);
-        s[k + 1] = _mm256_shuffle_ps(t[k], t[k + 2], 0xEE);
-        s[k + 2] = _mm256_shuffle_ps(t[k + 1], t[k + 3], 0x44);
-        s[k + 3] = _mm256_shuffle_ps(t[k + 1], t[k + 3], 0xEE);
-    }
-    for (int k = 0; k < 4; ++k) {
-        c[k] = _mm256_permute2f128_ps(s[k], s[k + 4], 0x20);
-        c[k + 4] = _mm256_permute2f128_ps(s[k], s[k + 4], 0x31);
-    }
-}
-
 // Rays of 8 (bits) that do not enter box R (root_misses' test).
-RC_TARGET_AVX2 inline unsigned root_misses8(const Ray<float> *rays, const BBoxF &R) {
+RC_TARGET_AVX2 RC_ALWAYS_INLINE unsigned root_misses8(const Ray<float> *rays, const BBoxF &R) {
     __m256 c[8];
-    transpose_rays8(rays, c);
+    load_rays8(rays, c);  // frustum.h: c = o.x, o.y, o.z, d.x, d.y, d.z, tmin, tmax
     const __m256 one = _mm256_set1_ps(1.0f), far_scale = _mm256_set1_ps(kFarScale8);
     __m256 t0 = c[6], t1 = c[7];
     for (int i = 0; i < 3; ++i) {
@@ -69,6 +46,12 @@ RC_TARGET_AVX2 inline unsigned root_misses8(const Ray<float> *rays, const BBoxF 
     }
     return ~unsigned(_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ))) & 0xFFu;
 }
+
+RC_TARGET_AVX2 inline uint32_t root_misses_avx2(const Ray<float> *rays, size_t n, const BBoxF &R) {
+    uint32_t m = 0;
+    for (size_t k = 0; k + 8 <= n; k += 8) m |= uint32_t(root_misses8(rays + k, R)) << k;
+    return m;
+}
 #endif
 
 template <typename Real>
@@ -78,9 +61,7 @@ uint32_t Tracer<Real>::root_misses(const Ray<Real> *rays, size_t n) const {
         if (P_ || !cpu_has_avx2()) return 0;
         const Bvh &top = two_level_ ? tlas_ : blases_[0]->bvh;
         if (top.wide8.empty() || top.nodes.empty()) return 0;
-        uint32_t m = 0;
-        for (size_t k = 0; k + 8 <= n; k += 8) m |= uint32_t(root_misses8(rays + k, top.nodes[0].box)) << k;
-        return m;
+        return root_misses_avx2(rays, n, top.nodes[0].box);
     }
 #endif
     (void)rays; (void)n;
