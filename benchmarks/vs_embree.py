@@ -9,7 +9,10 @@ primID) and full record (ours `intersect`; Embree `run(output=1)`: tfar, u, v, N
 timed with coherent packets (the default; the share of rays traced in packets is printed), with
 packets but in the caller's order (`tracer.reorder = False`: by default a batch given in image
 rows is traced 4 rows at a time, cpp/ray_order.h; the share reordered is printed) and ray by ray
-(`tracer.packets = False`); all give the same results bit for bit. Hit counts
+(`tracer.packets = False`); all give the same results bit for bit. Rays ours traces one by one are
+first tested 8 at a time against the root box (cpp/root_cull.h; the share answered so is printed),
+and on 2 threads a small tracer gives the second worker its own copy (cpp/replicas.h; made by the
+first, untimed, 2-thread call of the checks below: 0.5 ms at 10k triangles). Hit counts
 are checked to agree (a few grazing rays may differ between two watertight-ish tests; the count of
 differing rays is printed). Embree is driven through embreex's single-ray API (rtcIntersect1 /
 rtcOccluded1 in a Cython loop); embreex holds the GIL in run() (measured: two Python
@@ -178,6 +181,7 @@ def main(argv=None) -> int:
                     expect = p_ids
                 share = tracer.last_packet_rays / n
                 reordered = tracer.last_reordered_rays / n
+                root_missed = tracer.last_root_miss_rays / n
                 for flag in ("packets", "reorder"):  # either off: the same results
                     setattr(tracer, flag, False)
                     assert np.array_equal(again(), expect), flag
@@ -223,14 +227,15 @@ def main(argv=None) -> int:
                 e_full = row.get("e full", e_ids)
                 f2 = lambda x: f"{x:.2f}"  # noqa: E731
                 trace_rows.append((T, name, th, n, f"{row['share'] * 100:.0f}%", f"{reordered * 100:.0f}%",
-                                   f2(row["ids"]), f2(row["ids in order"]), f2(row["ids 1by1"]), f2(e_ids),
+                                   f"{root_missed * 100:.0f}%", f2(row["ids"]), f2(row["ids in order"]), f2(row["ids 1by1"]), f2(e_ids),
                                    f2(row["ids"] / e_ids), f2(row["ids in order"] / e_ids),
                                    f2(row["ids 1by1"] / e_ids),
                                    "-" if occl else f2(row["full"]), "-" if occl else f2(e_full),
                                    "-" if occl else f2(row["full"] / e_full),
                                    int(ours_hit.sum()), diff))
                 print(f"T={T} {name:>10} threads={th}: ours {row['ids']:.2f} Mrays/s "
-                      f"({row['share'] * 100:.0f}% in packets, {reordered * 100:.0f}% reordered; caller's order "
+                      f"({row['share'] * 100:.0f}% in packets, {reordered * 100:.0f}% reordered, "
+                      f"{root_missed * 100:.0f}% root-box misses; caller's order "
                       f"{row['ids in order']:.2f}; ray by ray {row['ids 1by1']:.2f}), embree {e_ids:.2f}: "
                       f"ratio {row['ids'] / e_ids:.2f} (ray by ray {row['ids 1by1'] / e_ids:.2f})"
                       + ("" if occl else f"; full record ours {row['full']:.2f} vs embree output=1 {e_full:.2f}: "
@@ -251,8 +256,11 @@ def main(argv=None) -> int:
           "(`packets`: share of rays; cpp/frustum.h) and ray by ray elsewhere; 'ray by ray' is the "
           "same call with `tracer.packets = False`. Rays given in image rows are traced 4 rows at a "
           "time (`reordered`: share of rays; cpp/ray_order.h); 'caller's order' is the same call with "
-          "`tracer.reorder = False`. Embree on N > 1 threads: N processes.", "",
-          markdown_table(["triangles", "rays", "threads", "N", "in packets", "reordered", "ours ids",
+          "`tracer.reorder = False`. Rays traced one by one are first tested against the root box, "
+          "8 at a time, and those that miss it answered as misses (`root-box misses`: share of rays; "
+          "cpp/root_cull.h). On 2 threads a tracer whose traversal data fits the L2 cache gives the "
+          "second worker its own copy (cpp/replicas.h). Embree on N > 1 threads: N processes.", "",
+          markdown_table(["triangles", "rays", "threads", "N", "in packets", "reordered", "root-box misses", "ours ids",
                           "ours ids caller's order", "ours ids ray by ray", "embree ids", "ours/embree",
                           "caller's order/embree", "ray by ray/embree", "ours full", "embree full",
                           "full ours/embree", "hits (ours)", "hit/miss differing"], trace_rows), ""]
