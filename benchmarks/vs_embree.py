@@ -182,7 +182,7 @@ def main(argv=None) -> int:
                 share = tracer.last_packet_rays / n
                 reordered = tracer.last_reordered_rays / n
                 root_missed = tracer.last_root_miss_rays / n
-                for flag in ("packets", "reorder"):  # either off: the same results
+                for flag in ("packets", "reorder", "root_cull", "replicas"):  # any off: the same results
                     setattr(tracer, flag, False)
                     assert np.array_equal(again(), expect), flag
                     setattr(tracer, flag, True)

@@ -213,8 +213,8 @@ class CppTracer:
         """``intersect``, ``intersect_ids`` and ``occluded`` test the rays they would trace one by
         one against the scene's root box, 8 at a time, and answer those that miss it as misses
         without a traversal (cpp/root_cull.h; default on; float32 tracers on AVX2 CPUs, scenes
-        without planes). Results are bit-identical either way; ``last_root_miss_rays`` says how
-        many rays the last query answered so."""
+        without planes; ``shade`` and ``render_tile`` always do it). Results are bit-identical
+        either way; ``last_root_miss_rays`` says how many rays the last query answered so."""
         return bool(self._core.root_cull)
 
     @root_cull.setter
@@ -229,11 +229,12 @@ class CppTracer:
 
     @property
     def replicas(self) -> bool:
-        """On more than one thread, each worker beyond the first traces with its own copy of
-        the tracer (cpp/replicas.h; default on) where the traversal data fits the L2 cache
-        (``bvh_info()["traversal_bytes"] <= bvh_info()["l2_bytes"]``), so that two cores do not
-        read one copy. The copies are made by the first call that uses them and kept
-        (``replica_count``). Results are bit-identical either way."""
+        """On more than one thread, each worker beyond the first traces with a copy of the
+        tracer (cpp/replicas.h; default on) where the traversal data fits the L2 cache
+        (``bvh_info()["traversal_bytes"] <= bvh_info()["l2_bytes"]``), so that the workers of a
+        call do not read one copy. The copies (``bvh_info()["memory_bytes"]`` each) are made by
+        the first call on more than one thread and kept (``replica_count``). Results are
+        bit-identical either way."""
         return bool(self._core.replicas)
 
     @replicas.setter

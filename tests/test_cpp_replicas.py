@@ -49,15 +49,28 @@ def assert_same(a, b):
         assert np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
 
 
+def skip_unless_copied(tr):
+    """Copies are made only where the traversal data fits the L2 cache (replicas.h copies_pay)."""
+    info = tr.bvh_info()
+    if info["traversal_bytes"] > info["l2_bytes"]:
+        pytest.skip("this machine's L2 cache is smaller than the small test scene's traversal data")
+    return tr
+
+
+def assert_deep_copies(tr, n):
+    """n copies, none sharing a BLAS array with the original or another copy, each with its
+    leaf_data (the prefetch target) in its own arrays and a shader that traces with it."""
+    copies, original_own = tr._core._replica_check()
+    assert len(copies) == n and original_own
+    for shares, leaf_own, shader_bound in copies:
+        assert not shares and leaf_own and shader_bound
+
+
 def small_tracer(threads, objects=1):
     """A tracer of mesh_scene(24) (2208 triangles): single-level, or two-level with `objects`
     BLASes."""
     scene = mesh_scene(24, objects)
-    tr = CppTracer(scene, RenderSettings(threads=threads), two_level=objects > 1)
-    info = tr.bvh_info()
-    if info["traversal_bytes"] > info["l2_bytes"]:
-        pytest.skip("this machine's L2 cache is smaller than the small test mesh's traversal data")
-    return tr
+    return skip_unless_copied(CppTracer(scene, RenderSettings(threads=threads), two_level=objects > 1))
 
 
 @pytest.mark.parametrize("threads", [2, 3, 4])
@@ -75,22 +88,24 @@ def test_copies_answer_as_the_original(threads, objects):
     tr.replicas = True
     assert_same(answers(tr, r), expect)
     assert tr.replica_count == threads - 1   # one per worker beyond the first, kept
+    assert_deep_copies(tr, threads - 1)
     assert_same(answers(tr, r), expect)
     assert tr.replica_count == threads - 1
 
 
 def test_two_level_copies_with_reused_blases():
-    """A tracer that shares BLASes with a previous one (reuse) is copied whole: the copies answer
-    as the original, and the previous tracer is unchanged."""
+    """A tracer that shares BLASes with a previous one (reuse) is copied whole, the shared BLASes
+    included: the copy shares no BLAS memory with it (nor, so, with the previous tracer) and
+    answers as the original; the previous tracer, which shares its BLASes, still answers so."""
     scene = mesh_scene(24, 3)
     r = rays(8000, 1)
-    first = CppTracer(scene, RenderSettings(threads=2), two_level=True)
+    first = skip_unless_copied(CppTracer(scene, RenderSettings(threads=1), two_level=True))
     second = CppTracer(scene, RenderSettings(threads=2), reuse=first)
     assert second.bvh_info()["blas_reused"] == 3
-    one = CppTracer(scene, RenderSettings(threads=1))
-    expect = answers(one, r)
+    expect = answers(CppTracer(scene, RenderSettings(threads=1)), r)
     assert_same(answers(second, r), expect)
     assert second.replica_count == 1
+    assert_deep_copies(second, 1)
     assert_same(answers(first, r), expect)
 
 
@@ -113,10 +128,11 @@ def test_render_tile_and_shade_with_copies():
     s = rc.RenderSettings(samples=4)
     plan = rc.plan_effects(scene, s)
     a = CppTracer(scene, rc.RenderSettings(samples=4, threads=1))
-    b = CppTracer(scene, rc.RenderSettings(samples=4, threads=2))
+    b = skip_unless_copied(CppTracer(scene, rc.RenderSettings(samples=4, threads=2)))
     ta = a.render_tile(camera_frame(cam), (0, 0, 40, 30), plan, s)
     tb = b.render_tile(camera_frame(cam), (0, 0, 40, 30), plan, s)
     assert b.replica_count == 1
+    assert_deep_copies(b, 1)
     for x, y in zip(ta[:7], tb[:7]):
         assert np.array_equal(x, y)
     assert ta.counts == tb.counts and ta.counts["reflection"] > 0 and ta.counts["shadow"] > 0
@@ -131,25 +147,28 @@ def test_render_tile_and_shade_with_copies():
 
 
 def test_concurrent_calls_while_copies_are_made():
-    """Python threads calling one tracer at once (the GIL released in the traversal) while the
-    copies are made: every call gets the original's answers."""
+    """Python threads calling one tracer at once with 2, 3 and 4 threads (the GIL released in the
+    traversal): a call that needs more copies makes them while another traces with the first
+    ones. Every call gets the original's answers."""
     r = rays(30000, 4)
     expect = answers(small_tracer(1), r)
-    tr = small_tracer(4)
-    got, errors = [None] * 4, []
+    tr = small_tracer(2)
+    got, errors = [None] * 6, []
 
     def work(k):
         try:
-            tr.threads = 4
             got[k] = answers(tr, r)
         except Exception as e:  # noqa: BLE001 - reported below
             errors.append(e)
-    ts = [threading.Thread(target=work, args=(k,)) for k in range(4)]
-    for t in ts:
-        t.start()
+    ts = []
+    for k, threads in enumerate([2, 2, 3, 3, 4, 4]):
+        tr.threads = threads                   # the call started next reads it once, under the GIL
+        ts.append(threading.Thread(target=work, args=(k,)))
+        ts[-1].start()
     for t in ts:
         t.join()
     assert not errors
     for g in got:
         assert_same(g, expect)
     assert tr.replica_count == 3
+    assert_deep_copies(tr, 3)

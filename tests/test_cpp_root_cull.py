@@ -9,8 +9,9 @@ those that miss it are answered as misses. Two checks, both exact:
 * the count of rays it answers (last_root_miss_rays) is the count of rays that miss the root box
   by the same float32 arithmetic done in NumPy (IEEE operations, no tolerance needed), so the
   8-ray transposition and the lane order are right, not merely harmless.
-The root box of a float32 triangle mesh is the min / max of its float32 vertices (bvh.h: boxes
-are rounded outwards, which is exact for float32 coordinates). Every input is seeded.
+The root box of a float32 triangle mesh is the min / max of its float32 vertices (bvh.cpp: boxes
+are rounded outwards, which is exact for float32 coordinates); that of spheres, centre -+ radius
+in float64 from their float32 values, rounded outwards to float32. Every input is seeded.
 """
 import numpy as np
 import pytest
@@ -25,7 +26,7 @@ from core_helpers import uv_sphere  # noqa: E402
 FAR_SCALE = np.float32(1 + 12 * 2.0**-24)   # bvh8.h kFarScale8
 
 
-def mesh(kind, objects=1):
+def mesh(kind):
     """(vertices float32, faces): 'sphere' a UV sphere; 'flat' a grid of squares at z = 0 (a root
     box of zero height); 'offset' the sphere moved off the origin and scaled."""
     if kind == "flat":
@@ -41,11 +42,13 @@ def mesh(kind, objects=1):
     return v.astype(np.float32), f
 
 
-def build(v, f, objects=1, planes=False, **settings):
+def build(v, f, objects=1, planes=False, spheres=(), **settings):
     b = SceneBuilder()
     b.add_material(Material())
-    for k, part in enumerate(np.array_split(f, objects)):
+    for k, part in enumerate(np.array_split(f, objects)) if len(f) else ():
         b.add_mesh(v.astype(np.float64), part, object_id=b.add_object(f"part{k}"))
+    for c, r in spheres:
+        b.add_sphere(c, r, object_id=b.add_object("ball"))
     if planes:
         b.add_plane((0, 0, -5.0), (0, 0, 1.0))
     return CppTracer(b.build(), RenderSettings(**settings), two_level=objects > 1)
@@ -196,3 +199,32 @@ def test_batch_tails_are_traced():
     miss = numpy_root_misses(v.min(0), v.max(0), *r)
     if cull_applies(tr):
         assert tr.last_root_miss_rays == int(miss[:1008].sum())   # 1013 = 63 x 16 + 5
+
+
+def sphere_box(spheres):
+    """The float32 root box of analytic spheres: centre -+ radius from the float32 values, in
+    float64, rounded outwards to float32 (tracer_build.h add_sphere, bvh.cpp)."""
+    c = np.array([x for x, _ in spheres], np.float32).astype(np.float64)
+    r = np.array([y for _, y in spheres], np.float32).astype(np.float64)[:, None]
+    lo, hi = (c - r).min(0), (c + r).max(0)
+    lo32, hi32 = lo.astype(np.float32), hi.astype(np.float32)
+    lo32 = np.where(lo32.astype(np.float64) > lo, np.nextafter(lo32, np.float32(-np.inf)), lo32)
+    hi32 = np.where(hi32.astype(np.float64) < hi, np.nextafter(hi32, np.float32(np.inf)), hi32)
+    return lo32, hi32
+
+
+@pytest.mark.parametrize("with_mesh", [False, True])
+def test_spheres(with_mesh):
+    """Analytic spheres in the BVH (alone, and with a mesh): the root box bounds them too."""
+    spheres = [((0.3, -1.1, 0.7), 0.45), ((-2.0, 0.4, 1.3), 1.1), ((1.7, 1.9, -0.6), 0.3)]
+    v, f = mesh("sphere") if with_mesh else (np.zeros((0, 3), np.float32), np.zeros((0, 3), int))
+    tr = build(v, f, spheres=spheres, threads=1)
+    tr.packets = False
+    lo, hi = sphere_box(spheres)
+    if with_mesh:
+        lo, hi = np.minimum(lo, v.min(0)), np.maximum(hi, v.max(0))
+    r = hard_rays(lo, hi, 4096, 11)
+    miss = numpy_root_misses(lo, hi, *r)
+    assert 0.2 < miss.mean() < 0.9
+    hits = check(tr, r, int(miss.sum()) if cull_applies(tr) else 0)
+    assert (hits[1] >= len(f)).any()               # some rays hit a sphere

@@ -33,7 +33,8 @@
 //                                          .last_reordered_rays (int): rays the last one reordered
 //   .root_cull (bool, read/write, default True): the three queries answer rays that miss the
 //                                          root box as misses without tracing them (root_cull.h;
-//                                          results identical either way);
+//                                          results identical either way; shade and render_tile
+//                                          always do);
 //                                          .last_root_miss_rays (int): how many the last one did
 //   .replicas (bool, read/write, default True): multi-threaded calls give each worker beyond the
 //                                          first its own copy of a tracer whose traversal data
@@ -195,12 +196,13 @@ public:
         auto pos = alloc<double>(3 * n, 0.0);
         auto obj = alloc<int32_t>(n, -1);
         auto mat = alloc<int32_t>(n, -1);
-        std::vector<RayCounts> counts(size_t(parallel_workers(n, threads_)));
+        const int threads = threads_;  // read once: another Python thread may set it meanwhile
+        std::vector<RayCounts> counts(size_t(parallel_workers(n, threads)));
         std::vector<size_t> np(counts.size(), 0);
-        const WorkerViews<Real> v = views();
+        const WorkerViews<Real> v = views(threads);
         {
             ReleaseGil release;
-            parallel_for(n, threads_, [&](size_t b, size_t e, int w) {
+            parallel_for(n, threads, [&](size_t b, size_t e, int w) {
                 // Camera rays in packets where they apply (the same hits as ray by ray).
                 np[size_t(w)] += shade_camera_rays(v.tracer(w), v.shader(w), b, e, packets_, plan, counts[size_t(w)],
                                                    [&](size_t i) { return ray_at(r, i); },
@@ -234,10 +236,11 @@ public:
         job.plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth);
         const size_t P = job.tile.pixels();
         TileBuffers b(P);
-        const WorkerViews<Real> v = views();
+        const int threads = threads_;  // read once (shade)
+        const WorkerViews<Real> v = views(threads);
         {
             ReleaseGil release;
-            rc::render_tile(v, cam, job, threads_, packets_, b.out);
+            rc::render_tile(v, cam, job, threads, packets_, b.out);
         }
         last_packet_rays_ = b.out.packet_rays;
         const size_t h = size_t(job.tile.height()), w = size_t(job.tile.width());
@@ -259,10 +262,11 @@ public:
         const FramePasses f = check_frame_passes(job.width, job.height, combined, depth, normal, object_index,
                                                  object_id, material, pass_index, objects_);
         TileBuffers b(job.tile.pixels());
-        const WorkerViews<Real> v = views();
+        const int threads = threads_;  // read once (shade)
+        const WorkerViews<Real> v = views(threads);
         {
             ReleaseGil release;
-            rc::render_tile(v, cam, job, threads_, packets_, b.out);
+            rc::render_tile(v, cam, job, threads, packets_, b.out);
             write_tile_passes(job.tile, b.out, f, float(background_depth));
         }
         last_packet_rays_ = b.out.packet_rays;
@@ -274,11 +278,10 @@ public:
     // tlas_nodes and the reuse counters blas_built / blas_reused (both levels report them).
     nb::dict bvh_info() const {
         const Tracer<Real> &t = *tracer_;
-        size_t nodes = 0, leaves = 0, max_leaf = 0, prims = 0, bytes = 0, prefetching = 0;
+        size_t nodes = 0, leaves = 0, max_leaf = 0, prims = 0, prefetching = 0;
         int depth = 0;
         for (size_t i = 0; i < t.num_blas(); ++i) {
             const Bvh &b = t.blas(i);
-            bytes += b.traversal_bytes;
             prefetching += b.prefetch;
             for (const BvhNode &n : b.nodes)
                 if (n.count) { ++leaves; max_leaf = std::max<size_t>(max_leaf, n.count); }
@@ -302,7 +305,7 @@ public:
         d["blas_reused"] = t.blas_reused();
         // What the single-ray traversals read (wide nodes and leaf data, summed over the BLASes)
         // and how many BLASes prefetch it (Bvh::set_traversal_bytes: more than the L2 cache).
-        d["traversal_bytes"] = bytes;
+        d["traversal_bytes"] = t.traversal_bytes();
         d["prefetch_blas"] = prefetching;
         d["l2_bytes"] = l2_cache_bytes();  // the threshold set_traversal_bytes compares against
         d["memory_bytes"] = t.memory_bytes();  // every array of the tracer: what a replica copies
@@ -325,20 +328,29 @@ public:
     bool replicas() const { return replicas_on_; }
     void set_replicas(bool p) { replicas_on_ = p; }
     size_t replica_count() { return replicas_.copies(); }
+    // Tests: per copy (shares BLAS memory with the original or an earlier copy, leaf_data its
+    // own, shader bound to it), and the original's leaf_data check.
+    nb::tuple replica_check() {
+        nb::list copies;
+        for (const auto &c : replicas_.check(*tracer_)) copies.append(nb::make_tuple(c.shares_memory, c.leaf_data_own, c.shader_bound));
+        return nb::make_tuple(copies, tracer_->leaf_data_is_own());
+    }
     size_t last_packet_rays() const { return last_packet_rays_; }
     size_t last_reordered_rays() const { return last_reordered_rays_; }
     size_t last_wide_packet_rays() const { return last_wide_packet_rays_; }
 
 private:
-    // The tracer and shader of each worker a call on threads_ threads may use (replicas.h);
-    // called with the GIL held, before it is released.
-    WorkerViews<Real> views() {
-        return replicas_.views(*tracer_, *shader_, resolve_threads(threads_), replicas_on_);
+    // The tracer and shader of each worker a call on `threads` threads may use (replicas.h);
+    // called with the GIL held, before it is released. The call must use that same thread count
+    // (read threads_ once): its workers are numbered below resolve_threads(threads).
+    WorkerViews<Real> views(int threads) {
+        return replicas_.views(*tracer_, *shader_, resolve_threads(threads), replicas_on_);
     }
     template <typename Batch>
     void run_windows(const RayArrays<Real> &r, Batch &&batch) {
         size_t stats[4];
-        ::run_windows(views(), r, threads_, packets_, reorder_, batch, stats);
+        const int threads = threads_;  // read once (shade)
+        ::run_windows(views(threads), r, threads, packets_, reorder_, batch, stats);
         last_packet_rays_ = stats[0];
         last_reordered_rays_ = stats[1];
         last_wide_packet_rays_ = stats[2];
@@ -438,6 +450,7 @@ void bind_tracer(nb::module_ &m, const char *name) {
         .def_prop_ro("last_root_miss_rays", &PyTracer<Real>::last_root_miss_rays)
         .def_prop_rw("replicas", &PyTracer<Real>::replicas, &PyTracer<Real>::set_replicas)
         .def_prop_ro("replica_count", &PyTracer<Real>::replica_count)
+        .def("_replica_check", &PyTracer<Real>::replica_check)
         .def_prop_ro("last_packet_rays", &PyTracer<Real>::last_packet_rays)
         .def_prop_ro("last_reordered_rays", &PyTracer<Real>::last_reordered_rays)
         .def_prop_ro("last_wide_packet_rays", &PyTracer<Real>::last_wide_packet_rays);

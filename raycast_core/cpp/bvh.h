@@ -33,8 +33,8 @@
 // 8-wide layout (Bvh8Node, 256 bytes): the same collapse with up to 8 children, used instead of
 // the 4-wide one by float32 tracers when the CPU has AVX2 and POPCNT (cpu_has_avx2, checked
 // at run time; the extension itself is built for the x86-64 baseline, only the functions and
-// lambdas marked RC_TARGET_AVX2 (in bvh8.h, edge4.h, frustum.h, watertight8.h and tracer_packet.h)
-// are compiled for AVX2). Its single-ray traversal is in bvh8.h.
+// lambdas marked RC_TARGET_AVX2 (in bvh8.h, edge4.h, frustum.h, root_cull.h, watertight8.h and
+// tracer_packet.h) are compiled for AVX2). Its single-ray traversal is in bvh8.h.
 //
 // Traversal: an interior node tests its 4 child boxes in [tmin, limit]; the nearest hit child is
 // visited next, the others are pushed far to near with their entry distances; popped entries whose
@@ -123,8 +123,9 @@ struct Bvh {
     // The leaf data the traversal prefetches (set by the tracer once its slot data is final; a
     // hint only, never dereferenced here): slot s's data starts at leaf_data + s * leaf_slot_bytes.
     // nullptr: leaves are not prefetched (the top level, whose leaves are BLAS indices). It points
-    // into the owner's arrays: whoever copies a Bvh with its owner must set it again (nothing
-    // does: a Blas is built in place behind its shared_ptr and never changed afterwards).
+    // into the owner's arrays: whoever copies a Bvh with its owner must set it again (a Blas is
+    // built in place behind its shared_ptr and never changed afterwards; Tracer::replica, the
+    // one copy, re-points it: tracer_build.h point_leaf_data).
     // A leaf's data is read in groups of leaf_slot_group slots (4: the float32 SoA packets).
     const char *leaf_data = nullptr;
     uint32_t leaf_slot_bytes = 0, leaf_slot_group = 1;

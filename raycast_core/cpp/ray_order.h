@@ -271,9 +271,7 @@ bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, 
 // bvh_info()["traversal_bytes"] reports them.
 template <typename Tracer>
 bool order_pays(const Tracer &tr) {
-    size_t bytes = 0;
-    for (size_t i = 0; i < tr.num_blas(); ++i) bytes += tr.blas(i).traversal_bytes;
-    return bytes > l2_cache_bytes();
+    return tr.traversal_bytes() > l2_cache_bytes();
 }
 
 // The parallel_for chunk of a batch of n rays that may be reordered: kOrderWindow, but small

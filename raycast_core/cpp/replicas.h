@@ -1,29 +1,32 @@
 // replicas.h - a copy of a small scene's tracer and shader for each worker of a multi-threaded
-// call, so that two cores never trace from the same copy of the traversal data.
+// call beyond the first, so that the workers of one call do not trace from the same copy of the
+// traversal data.
 //
 // In: the original tracer and its shader, and the most workers a call may use (its
 // resolve_threads). Out: WorkerViews, per worker w the tracer and shader that worker traces with:
-// worker 0 (the calling thread) the originals; worker w >= 1 copy (w - 1) mod C, C >= 1 copies
-// made on first use (Tracer::replica, Shader::rebound) and kept; or the originals for every
-// worker where copies do not pay (copies_pay, below). A copy answers every query bit for bit as
-// the original does (the same arrays, copied), so a result does not depend on which copy traced it.
+// worker 0 (the calling thread) the originals; worker w >= 1 copy (w - 1) mod C, with C copies
+// (Tracer::replica, Shader::rebound) made by the first call on more than one thread and kept; or
+// the originals for every worker where copies do not pay (copies_pay, below). A copy answers
+// every query bit for bit as the original does (the same arrays, copied), so a result does not
+// depend on which copy traced it.
 //
-// Why: two threads tracing one tracer were slower than two threads with a tracer each, and as
-// slow as the two processes of the Embree comparison were fast (docs/benchmarks.md, stop 22:
-// 2 threads, incoherent rays, one tracer shared vs copied, in-process A/B). The hot data is only
-// read, so the threads share no written line; the cost is what sharing read-only lines between
-// the two cores' L2 caches does where the working set is about the size of one L2 (our reading,
-// not a measurement: the project machines have no hardware counters).
+// Why: at 10k triangles two threads tracing one tracer ran 8 to 10 % slower than with a copy for
+// the second (docs/benchmarks.md, stop 22: 2 threads, incoherent rays, in-process A/B), and the
+// copies bring our 2-thread rate to that of two processes of ours, the way Embree's 2-thread
+// rate is measured. The traversal data is only read, so the threads share no written line; our
+// reading is that sharing read-only lines between the two cores' L2 caches costs where the
+// working set is about the size of one L2 (not measured: these machines have no hardware
+// counters).
 // When (copies_pay): the tracer's traversal data (Tracer::traversal_bytes: wide nodes and leaf
 // packets) fits the L2 cache, the bound below which the traversals do not prefetch (bvh.h
-// l2_cache_bytes). Above it a copy per core crowds the shared last-level cache instead: at
-// 100k triangles (6.4 MB) the copies measured 3 % slower. C: at most workers - 1, and no more
-// than kReplicaBudget bytes of copies in all (Tracer::memory_bytes each: every array of the
-// tracer, about 4 times its traversal data).
+// l2_cache_bytes). Above it copies crowd the shared last-level cache instead: at 100k triangles
+// (6.4 MB) they measured 3 % slower. C = workers - 1, but fewer where their memory
+// (Tracer::memory_bytes each: every array of the tracer, 3.8 to 4 times its traversal data)
+// would pass kReplicaBudget, and at least 1; with fewer than workers - 1 copies, workers share
+// them round robin. Concurrent calls (Python threads, the GIL released) share the copies too.
 //
 // Thread safety: views() takes a mutex. Copies are only added, and destroyed with the Replicas,
-// so the views a call got stay valid while another call (another Python thread, the GIL
-// released) adds copies.
+// so the views a call got stay valid while another call adds copies.
 #pragma once
 
 #include <algorithm>
@@ -78,6 +81,22 @@ class Replicas {
     size_t copies() {
         std::lock_guard<std::mutex> lock(m_);
         return tracers_.size();
+    }
+
+    // For tests, per copy: whether it shares BLAS memory with `original`, whether its leaf_data
+    // points into its own arrays, and whether its shader traces with it.
+    struct CopyCheck {
+        bool shares_memory, leaf_data_own, shader_bound;
+    };
+    std::vector<CopyCheck> check(const Tracer<Real> &original) {
+        std::lock_guard<std::mutex> lock(m_);
+        std::vector<CopyCheck> out;
+        for (size_t k = 0; k < tracers_.size(); ++k) {
+            bool shared = tracers_[k]->shares_blas_memory_with(original);
+            for (size_t j = 0; j < k; ++j) shared = shared || tracers_[k]->shares_blas_memory_with(*tracers_[j]);
+            out.push_back({shared, tracers_[k]->leaf_data_is_own(), &shaders_[k]->tracer() == tracers_[k].get()});
+        }
+        return out;
     }
 
   private:

@@ -19,8 +19,8 @@
 // round monotonically, so its near distances are >= R's and its far distances <= R's, and
 // its t0 >= R's t0, its t1 <= R's t1: if R is not entered, no child is, and the traversal ends
 // with no hit. NaN distances (0 * inf: d = 0 on an axis and o on a plane) are skipped by both
-// tests; a child's plane gives NaN only where R's plane gives +-inf on the same side, which
-// bounds nothing, so the implication holds with them. A ray with NaN or infinite components
+// tests; a child's plane gives NaN only where R's plane gives +-inf or NaN on the same side,
+// which bounds nothing, so the implication holds with them. A ray with NaN or infinite components
 // misses in the traversal anyway (Ray::valid), whatever this test says. Results are identical
 // with and without it (tests/test_cpp_root_cull.py).
 #pragma once

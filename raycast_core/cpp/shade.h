@@ -174,6 +174,7 @@ public:
                           const GivenShadows<Real> *given_shadows, const HitRecord<Real> *given_secondary) const;
 
     size_t num_lights() const { return lights_.size(); }
+    const Tracer<Real> &tracer() const { return *tracer_; }
 
 private:
     // The normals facing the incoming direction d (ngf, nsf) and whether d hits the front.

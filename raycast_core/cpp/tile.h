@@ -2,8 +2,8 @@
 // (camera_rays.h), tracing and Whitted shading (shade.h), reconstruction (film.h). The C++ path of
 // raycast_core/renderer.py for the perspective and orthographic cameras.
 //
-// In:  the tracer and shader of each worker (replicas.h Views: one copy per core for small
-//      scenes, results the same), a CameraFrame, a TileJob (tile rectangle, image size, samples
+// In:  the tracer and shader of each worker (WorkerViews, replicas.h: copies for the workers
+//      beyond the first in small scenes, results the same), a CameraFrame, a TileJob (tile rectangle, image size, samples
 // per pixel n, seed, filter, transparent film, effect plan), the worker count. Out: TileOutput, per
 // tile pixel (row-major): RGBA float32, and the pixel-centre data passes (hit, position float64,
 // face-forwarded shading normal float32, object, material); ray counts; seconds per stage.

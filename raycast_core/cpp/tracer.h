@@ -39,6 +39,7 @@
 #include "bvh.h"
 #include "edge4.h"
 #include "frustum.h"
+#include "hit_record.h"
 #include "offset.h"
 #include "pack_ray.h"
 #include "plane.h"
@@ -68,25 +69,6 @@ struct TracerOptions {
     OffsetStrategy offset = OffsetStrategy::error_bounds;
     double fixed_epsilon = 1e-4;
     int threads = 0;
-};
-
-template <typename Real>
-struct HitRecord {
-    Real t = std::numeric_limits<Real>::infinity();
-    int32_t prim = -1;
-    Real b0 = 0, b1 = 0, b2 = 0;
-    uint32_t slot = UINT32_MAX;  // BVH slot of a triangle or sphere hit (tracer-internal)
-    uint32_t blas = 0;           // the bottom-level BVH of that slot (tracer-internal)
-};
-
-// What the shader and the Hits arrays need about a hit.
-template <typename Real>
-struct SurfaceHit {
-    Vec3<Real> p, p_err, ng, ns;
-    int32_t object = -1, material = -1;
-    // False when the record overflowed the precision (possible only for rays with enormous or
-    // non-unit directions, e.g. o = 1e30, |d| = 1e30): such a hit is reported as a miss.
-    bool finite() const { return all_finite(p) && all_finite(p_err) && all_finite(ng) && all_finite(ns); }
 };
 
 template <typename Real>
@@ -172,10 +154,11 @@ public:
 
     const TracerOptions &options() const { return opt_; }
 
-    // What the single-ray traversals read (Bvh::traversal_bytes), summed over the BLASes and the
-    // top level.
+    // What the single-ray traversals read (Bvh::traversal_bytes), summed over the BLASes (a top
+    // level's nodes, one per few BLASes, are left out): the size replicas.h and ray_order.h
+    // compare with the L2 cache, and bvh_info's traversal_bytes.
     size_t traversal_bytes() const {
-        size_t bytes = tlas_.traversal_bytes;
+        size_t bytes = 0;
         for (const auto &b : blases_) bytes += b->bvh.traversal_bytes;
         return bytes;
     }
@@ -185,6 +168,10 @@ public:
     std::unique_ptr<Tracer> replica() const;
     // Bytes its arrays hold (capacity), BLASes and top level included: what a replica copies.
     size_t memory_bytes() const;
+    // For tests of replica(): whether any BLAS or BLAS array of this tracer is also other's, and
+    // whether every BLAS's leaf_data points into its own leaf arrays.
+    bool shares_blas_memory_with(const Tracer &other) const;
+    bool leaf_data_is_own() const;
     const Bvh &bvh() const { return blases_[0]->bvh; }  // single-level tracers: the BVH
     bool two_level() const { return two_level_; }
     const Bvh &tlas() const { return tlas_; }

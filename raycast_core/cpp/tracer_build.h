@@ -129,6 +129,33 @@ size_t Tracer<Real>::memory_bytes() const {
 }
 
 template <typename Real>
+bool Tracer<Real>::shares_blas_memory_with(const Tracer &other) const {
+    auto same = [](const auto &a, const auto &b) { return !a.empty() && a.data() == b.data(); };
+    for (const auto &a : blases_)
+        for (const auto &b : other.blases_) {
+            if (a == b || same(a->bvh.wide8, b->bvh.wide8) || same(a->bvh.wide, b->bvh.wide) ||
+                same(a->slot_geom, b->slot_geom) || same(a->slot_id, b->slot_id))
+                return true;
+#if RC_BVH_SSE
+            if (same(a->packs, b->packs)) return true;
+#endif
+        }
+    return false;
+}
+
+template <typename Real>
+bool Tracer<Real>::leaf_data_is_own() const {
+    for (const auto &b : blases_) {
+        const char *own = reinterpret_cast<const char *>(b->slot_geom.data());
+#if RC_BVH_SSE
+        if constexpr (std::is_same_v<Real, float>) own = reinterpret_cast<const char *>(b->packs.data());
+#endif
+        if (b->bvh.leaf_data != own) return false;
+    }
+    return true;
+}
+
+template <typename Real>
 std::unique_ptr<Tracer<Real>> Tracer<Real>::replica() const {
     std::unique_ptr<Tracer> r(new Tracer(*this));
     for (auto &b : r->blases_) {
