@@ -10,10 +10,10 @@
 // every query bit for bit as the original does (the same arrays, copied), so a result does not
 // depend on which copy traced it.
 //
-// Why: at 10k triangles two threads tracing one tracer ran 8 to 10 % slower than with a copy for
-// the second (docs/benchmarks.md, stop 22: 2 threads, incoherent rays, in-process A/B), and the
-// copies bring our 2-thread rate to that of two processes of ours, the way Embree's 2-thread
-// rate is measured. The traversal data is only read, so the threads share no written line; our
+// Why: on 2 threads, incoherent rays ran 8 to 14 % faster at 10k and 20k triangles with a copy
+// for the second worker than with one shared tracer, 5 to 6 % at 3k, -1 to +3 % at 1k (in-process
+// A/B, docs/benchmarks.md, stop 22), which brings our 2-thread rate to that of two processes of
+// ours (the way Embree's 2-thread rate is measured); coherent batches within the noise. The traversal data is only read, so the threads share no written line; our
 // reading is that sharing read-only lines between the two cores' L2 caches costs where the
 // working set is about the size of one L2 (not measured: these machines have no hardware
 // counters).
