@@ -146,6 +146,21 @@ class TileResult(NamedTuple):
 _FILTER = {"box": 0, "blackman_harris": 1}
 
 
+def _core_switch(name: str, doc: str) -> property:
+    """A read/write bool property of CppTracer kept by its C++ tracer (``self._core.<name>``)."""
+    def get(self) -> bool:
+        return bool(getattr(self._core, name))
+
+    def set_(self, on: bool) -> None:
+        setattr(self._core, name, bool(on))
+    return property(get, set_, doc=doc)
+
+
+def _core_count(name: str, doc: str) -> property:
+    """A read-only int property of CppTracer: a counter of its C++ tracer (``self._core.<name>``)."""
+    return property(lambda self: int(getattr(self._core, name)), doc=doc)
+
+
 class CppTracer:
     """Tracer backed by the C++ core; see docs/core-api.md for the methods' contract."""
 
@@ -180,91 +195,57 @@ class CppTracer:
     def threads(self, n: int) -> None:
         self._core.threads = int(n)
 
-    @property
-    def packets(self) -> bool:
-        """Coherent ray packets in ``intersect``, ``intersect_ids``, ``occluded`` and in ``shade``
+    packets = _core_switch("packets", """
+        Coherent ray packets in ``intersect``, ``intersect_ids``, ``occluded`` and in ``shade``
         / ``render_tile`` (their camera rays; the shadow rays of 16 camera hits towards each
         point, spot, sun and 1 x 1 area light, and their reflection and refraction rays off
         triangles; the S x S shadow rays of a shading point towards an area light; default on):
         runs of 16 consecutive coherent rays traverse the BVH together (cpp/frustum.h). Results
-        are bit-identical either way; off forces the ray-by-ray path (tests compare the two)."""
-        return bool(self._core.packets)
+        are bit-identical either way; off forces the ray-by-ray path (tests compare the two).""")
 
-    @packets.setter
-    def packets(self, on: bool) -> None:
-        self._core.packets = bool(on)
-
-    @property
-    def reorder(self) -> bool:
-        """With ``packets``: ``intersect``, ``intersect_ids`` and ``occluded`` trace rays given in
+    reorder = _core_switch("reorder", """
+        With ``packets``: ``intersect``, ``intersect_ids`` and ``occluded`` trace rays given in
         image rows (scanline order, or the rows of an object's pixels) 4 rows at a time, so that a
         packet covers 4 x 4 pixels instead of 16 x 1 (cpp/ray_order.h; default on), on scenes
         whose BVH outgrows the L2 cache. Batches in another order (4 x 4 blocks already, random
         rays) and small scenes keep it. Results are bit-identical either way;
-        ``last_reordered_rays`` says how many rays the last query reordered."""
-        return bool(self._core.reorder)
+        ``last_reordered_rays`` says how many rays the last query reordered.""")
 
-    @reorder.setter
-    def reorder(self, on: bool) -> None:
-        self._core.reorder = bool(on)
-
-    @property
-    def root_cull(self) -> bool:
-        """``intersect``, ``intersect_ids`` and ``occluded`` test the rays they would trace one by
+    root_cull = _core_switch("root_cull", """
+        ``intersect``, ``intersect_ids`` and ``occluded`` test the rays they would trace one by
         one against the scene's root box, 8 at a time, and answer those that miss it as misses
         without a traversal (cpp/root_cull.h; default on; float32 tracers on AVX2 CPUs, scenes
         without planes; ``shade`` and ``render_tile`` always do it). Results are bit-identical
-        either way; ``last_root_miss_rays`` says how many rays the last query answered so."""
-        return bool(self._core.root_cull)
+        either way; ``last_root_miss_rays`` says how many rays the last query answered so.""")
 
-    @root_cull.setter
-    def root_cull(self, on: bool) -> None:
-        self._core.root_cull = bool(on)
+    last_root_miss_rays = _core_count("last_root_miss_rays", """
+        Rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` call answered as misses
+        of the root box without tracing them (``root_cull``).""")
 
-    @property
-    def last_root_miss_rays(self) -> int:
-        """Rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` call answered as misses
-        of the root box without tracing them (``root_cull``)."""
-        return int(self._core.last_root_miss_rays)
-
-    @property
-    def replicas(self) -> bool:
-        """On more than one thread, each worker beyond the first traces with a copy of the
+    replicas = _core_switch("replicas", """
+        On more than one thread, each worker beyond the first traces with a copy of the
         tracer (cpp/replicas.h; default on) where the traversal data fits the L2 cache
         (``bvh_info()["traversal_bytes"] <= bvh_info()["l2_bytes"]``), so that the workers of a
         call do not read one copy. The copies (``bvh_info()["memory_bytes"]`` each) are made by
         the first call on more than one thread and kept (``replica_count``). Results are
-        bit-identical either way."""
-        return bool(self._core.replicas)
+        bit-identical either way.""")
 
-    @replicas.setter
-    def replicas(self, on: bool) -> None:
-        self._core.replicas = bool(on)
+    replica_count = _core_count("replica_count", """
+        Copies of the tracer made so far for multi-threaded calls (``replicas``).""")
 
-    @property
-    def replica_count(self) -> int:
-        """Copies of the tracer made so far for multi-threaded calls (``replicas``)."""
-        return int(self._core.replica_count)
+    last_reordered_rays = _core_count("last_reordered_rays", """
+        Rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` call traced in an order
+        of its own (``reorder``; 0 where nothing was reordered).""")
 
-    @property
-    def last_reordered_rays(self) -> int:
-        """Rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` call traced in an order
-        of its own (``reorder``; 0 where nothing was reordered)."""
-        return int(self._core.last_reordered_rays)
+    last_wide_packet_rays = _core_count("last_wide_packet_rays", """
+        Of the rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` call traced in
+        packets, those traced in 32-ray packets (the rest went in 16-ray packets).""")
 
-    @property
-    def last_wide_packet_rays(self) -> int:
-        """Of the rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` call traced in
-        packets, those traced in 32-ray packets (the rest went in 16-ray packets)."""
-        return int(self._core.last_wide_packet_rays)
-
-    @property
-    def last_packet_rays(self) -> int:
-        """How many rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` / ``shade`` /
+    last_packet_rays = _core_count("last_packet_rays", """
+        How many rays the last ``intersect`` / ``intersect_ids`` / ``occluded`` / ``shade`` /
         ``render_tile`` call traced in packets (0 where the packet path does not apply: float64,
         Moller-Trumbore, no AVX2, or incoherent rays). For ``shade`` and ``render_tile`` it counts
-        camera and shadow rays, so it can exceed the number of camera rays."""
-        return int(self._core.last_packet_rays)
+        camera and shadow rays, so it can exceed the number of camera rays.""")
 
     def bvh_info(self) -> dict:
         """BVH figures plus ``two_level``, ``blas_count``, ``tlas_nodes``, ``blas_built`` and
