@@ -200,7 +200,7 @@ class CppTracer:
         / ``render_tile`` (their camera rays; the shadow rays of 16 camera hits towards each
         point, spot, sun and 1 x 1 area light, and their reflection and refraction rays off
         triangles; the S x S shadow rays of a shading point towards an area light; default on):
-        runs of 16 consecutive coherent rays traverse the BVH together (cpp/frustum.h). Results
+        runs of 16 or 32 consecutive coherent rays traverse the BVH together (cpp/frustum.h). Results
         are bit-identical either way; off forces the ray-by-ray path (tests compare the two).""")
 
     reorder = _core_switch("reorder", """
@@ -227,7 +227,8 @@ class CppTracer:
         tracer (cpp/replicas.h; default on) where the traversal data fits the L2 cache
         (``bvh_info()["traversal_bytes"] <= bvh_info()["l2_bytes"]``), so that the workers of a
         call do not read one copy. The copies (``bvh_info()["memory_bytes"]`` each) are made by
-        the first call on more than one thread and kept (``replica_count``). Results are
+        the first call (with ``replicas`` on) that needs more than exist, and kept
+        (``replica_count``; past a memory budget workers share them round robin). Results are
         bit-identical either way.""")
 
     replica_count = _core_count("replica_count", """
@@ -249,7 +250,9 @@ class CppTracer:
 
     def bvh_info(self) -> dict:
         """BVH figures plus ``two_level``, ``blas_count``, ``tlas_nodes``, ``blas_built`` and
-        ``blas_reused`` (how many bottom-level BVHs this tracer built / took from ``reuse``)."""
+        ``blas_reused`` (how many bottom-level BVHs this tracer built / took from ``reuse``),
+        ``traversal_bytes`` (what the single-ray traversals read), ``l2_bytes`` (this CPU's L2
+        cache) and ``memory_bytes`` (every array of the tracer: what a per-worker copy holds)."""
         return dict(self._core.bvh_info())
 
     def stats(self) -> dict:

@@ -1,9 +1,9 @@
 """Per-worker copies of a small tracer (cpp/replicas.h, CppTracer.replicas).
 
-A copy is made by the first multi-threaded call where the tracer's traversal data fits the L2
-cache, one per worker beyond the first, and every query then answers bit for bit as the
-original: the copy holds the same arrays. Tolerance: none (bit-identical), for that reason.
-Every input is seeded.
+Where the tracer's traversal data fits the L2 cache, a call on n threads needs a copy per worker
+beyond the first, n - 1; the first call that needs more than exist makes them, and every query
+then answers bit for bit as the original: a copy holds the same arrays. Tolerance: none
+(bit-identical), for that reason. Every input is seeded.
 """
 import threading
 
@@ -147,28 +147,36 @@ def test_render_tile_and_shade_with_copies():
 
 
 def test_concurrent_calls_while_copies_are_made():
-    """Python threads calling one tracer at once with 2, 3 and 4 threads (the GIL released in the
-    traversal): a call that needs more copies makes them while another traces with the first
-    ones. Every call gets the original's answers."""
+    """Python threads calling one tracer at once (the GIL released in the traversal), three calls
+    each, started together, while the thread count moves between 2, 3 and 4: calls that need more
+    copies make them while others may be tracing with the first ones (the scheduler decides how
+    often that overlaps; a final 4-thread call makes sure all 3 exist). Every call gets the
+    original's answers."""
     r = rays(30000, 4)
     expect = answers(small_tracer(1), r)
     tr = small_tracer(2)
-    got, errors = [None] * 6, []
+    got, errors = [[] for _ in range(6)], []
+    start = threading.Barrier(6)
 
     def work(k):
         try:
-            got[k] = answers(tr, r)
+            start.wait(timeout=60)
+            for j in range(3):
+                tr.threads = 2 + (k + j) % 3          # a call reads it once, under the GIL
+                got[k].append(answers(tr, r))
         except Exception as e:  # noqa: BLE001 - reported below
             errors.append(e)
-    ts = []
-    for k, threads in enumerate([2, 2, 3, 3, 4, 4]):
-        tr.threads = threads                   # the call started next reads it once, under the GIL
-        ts.append(threading.Thread(target=work, args=(k,)))
-        ts[-1].start()
+    ts = [threading.Thread(target=work, args=(k,)) for k in range(6)]
+    for t in ts:
+        t.start()
     for t in ts:
         t.join()
     assert not errors
     for g in got:
-        assert_same(g, expect)
+        assert len(g) == 3
+        for a in g:
+            assert_same(a, expect)
+    tr.threads = 4
+    assert_same(answers(tr, r), expect)
     assert tr.replica_count == 3
     assert_deep_copies(tr, 3)

@@ -37,7 +37,7 @@
 //                                          always do);
 //                                          .last_root_miss_rays (int): how many the last one did
 //   .replicas (bool, read/write, default True): multi-threaded calls give each worker beyond the
-//                                          first its own copy of a tracer whose traversal data
+//                                          first a copy of a tracer whose traversal data
 //                                          fits the L2 cache (replicas.h; results identical);
 //                                          .replica_count (int): copies made so far
 //   .shade(o, d, tmin, tmax, shadows, shadow_lights, reflection, refraction, max_depth)
@@ -127,8 +127,9 @@ public:
         auto prim = alloc<int32_t>(n, -1);
         auto obj = alloc<int32_t>(n, -1);
         auto mat = alloc<int32_t>(n, -1);
-        run_windows(r, [&](const Tracer<Real> &tr, size_t count, auto idx, auto at, BatchStats &bs) {
-            return intersect_batch(tr, 0, count, m, packets_, at,
+        const Switches sw = switches();
+        run_windows(sw, r, [&](const Tracer<Real> &tr, size_t count, auto idx, auto at, BatchStats &bs) {
+            return intersect_batch(tr, 0, count, m, sw.packets, at,
                                    [&](size_t j, const Ray<Real> &ray, const HitRecord<Real> &rec) {
                     if (rec.prim < 0) return;
                     const size_t i = idx(j);
@@ -146,7 +147,7 @@ public:
                         ng[3 * i + k] = h.ng[k];
                         ns[3 * i + k] = h.ns[k];
                     }
-                }, &bs, root_cull_);
+                }, &bs, sw.root_cull);
         });
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}), to_numpy(obj, {n}), to_numpy(mat, {n}),
                               to_numpy(bary, {n, 2}), to_numpy(pos, {n, 3}), to_numpy(perr, {n, 3}),
@@ -159,13 +160,14 @@ public:
         const size_t n = r.n;
         auto t = alloc<Real>(n, std::numeric_limits<Real>::infinity());
         auto prim = alloc<int32_t>(n, -1);
-        run_windows(r, [&](const Tracer<Real> &tr, size_t count, auto idx, auto at, BatchStats &bs) {
-            return intersect_batch(tr, 0, count, m, packets_, at,
+        const Switches sw = switches();
+        run_windows(sw, r, [&](const Tracer<Real> &tr, size_t count, auto idx, auto at, BatchStats &bs) {
+            return intersect_batch(tr, 0, count, m, sw.packets, at,
                                    [&](size_t j, const Ray<Real> &, const HitRecord<Real> &rec) {
                 const size_t i = idx(j);
                 t[i] = rec.t;  // +inf on a miss
                 prim[i] = rec.prim;
-            }, &bs, root_cull_);
+            }, &bs, sw.root_cull);
         });
         return nb::make_tuple(to_numpy(t, {n}), to_numpy(prim, {n}));
     }
@@ -175,9 +177,10 @@ public:
         const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
         const unsigned m = check_mask(mask);
         auto out = alloc<bool>(r.n, false);
-        run_windows(r, [&](const Tracer<Real> &tr, size_t count, auto idx, auto at, BatchStats &bs) {
+        const Switches sw = switches();
+        run_windows(sw, r, [&](const Tracer<Real> &tr, size_t count, auto idx, auto at, BatchStats &bs) {
             bool hit[kOrderWindow];  // count <= kOrderWindow (order_chunk)
-            const size_t np = occluded_batch(tr, 0, count, m, packets_, at, hit, &bs, root_cull_);
+            const size_t np = occluded_batch(tr, 0, count, m, sw.packets, at, hit, &bs, sw.root_cull);
             for (size_t j = 0; j < count; ++j) out[idx(j)] = hit[j];
             return np;
         });
@@ -196,15 +199,15 @@ public:
         auto pos = alloc<double>(3 * n, 0.0);
         auto obj = alloc<int32_t>(n, -1);
         auto mat = alloc<int32_t>(n, -1);
-        const int threads = threads_;  // read once: another Python thread may set it meanwhile
-        std::vector<RayCounts> counts(size_t(parallel_workers(n, threads)));
+        const Switches sw = switches();
+        std::vector<RayCounts> counts(size_t(parallel_workers(n, sw.threads)));
         std::vector<size_t> np(counts.size(), 0);
-        const WorkerViews<Real> v = views(threads);
+        const WorkerViews<Real> v = views(sw.threads);
         {
             ReleaseGil release;
-            parallel_for(n, threads, [&](size_t b, size_t e, int w) {
+            parallel_for(n, sw.threads, [&](size_t b, size_t e, int w) {
                 // Camera rays in packets where they apply (the same hits as ray by ray).
-                np[size_t(w)] += shade_camera_rays(v.tracer(w), v.shader(w), b, e, packets_, plan, counts[size_t(w)],
+                np[size_t(w)] += shade_camera_rays(v.tracer(w), v.shader(w), b, e, sw.packets, plan, counts[size_t(w)],
                                                    [&](size_t i) { return ray_at(r, i); },
                                                    [&](size_t i, const Vec3<Real> &L, const FirstHit<Real> &fh) {
                     for (int k = 0; k < 3; ++k) rad[3 * i + k] = float(L[k]);
@@ -236,11 +239,11 @@ public:
         job.plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth);
         const size_t P = job.tile.pixels();
         TileBuffers b(P);
-        const int threads = threads_;  // read once (shade)
-        const WorkerViews<Real> v = views(threads);
+        const Switches sw = switches();
+        const WorkerViews<Real> v = views(sw.threads);
         {
             ReleaseGil release;
-            rc::render_tile(v, cam, job, threads, packets_, b.out);
+            rc::render_tile(v, cam, job, sw.threads, sw.packets, b.out);
         }
         last_packet_rays_ = b.out.packet_rays;
         const size_t h = size_t(job.tile.height()), w = size_t(job.tile.width());
@@ -262,11 +265,11 @@ public:
         const FramePasses f = check_frame_passes(job.width, job.height, combined, depth, normal, object_index,
                                                  object_id, material, pass_index, objects_);
         TileBuffers b(job.tile.pixels());
-        const int threads = threads_;  // read once (shade)
-        const WorkerViews<Real> v = views(threads);
+        const Switches sw = switches();
+        const WorkerViews<Real> v = views(sw.threads);
         {
             ReleaseGil release;
-            rc::render_tile(v, cam, job, threads, packets_, b.out);
+            rc::render_tile(v, cam, job, sw.threads, sw.packets, b.out);
             write_tile_passes(job.tile, b.out, f, float(background_depth));
         }
         last_packet_rays_ = b.out.packet_rays;
@@ -340,17 +343,24 @@ public:
     size_t last_wide_packet_rays() const { return last_wide_packet_rays_; }
 
 private:
+    // The switches a call runs with, read once under the GIL at its start: another Python thread
+    // may set them while the call runs with the GIL released, and its workers must agree (the
+    // views are sized by its thread count).
+    struct Switches {
+        int threads;
+        bool packets, reorder, root_cull;
+    };
+    Switches switches() const { return {threads_, packets_, reorder_, root_cull_}; }
     // The tracer and shader of each worker a call on `threads` threads may use (replicas.h);
-    // called with the GIL held, before it is released. The call must use that same thread count
-    // (read threads_ once): its workers are numbered below resolve_threads(threads).
+    // called with the GIL held, before it is released; its workers are numbered below
+    // resolve_threads(threads).
     WorkerViews<Real> views(int threads) {
         return replicas_.views(*tracer_, *shader_, resolve_threads(threads), replicas_on_);
     }
     template <typename Batch>
-    void run_windows(const RayArrays<Real> &r, Batch &&batch) {
+    void run_windows(const Switches &sw, const RayArrays<Real> &r, Batch &&batch) {
         size_t stats[4];
-        const int threads = threads_;  // read once (shade)
-        ::run_windows(views(threads), r, threads, packets_, reorder_, batch, stats);
+        ::run_windows(views(sw.threads), r, sw.threads, sw.packets, sw.reorder, batch, stats);
         last_packet_rays_ = stats[0];
         last_reordered_rays_ = stats[1];
         last_wide_packet_rays_ = stats[2];

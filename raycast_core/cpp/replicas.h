@@ -5,7 +5,7 @@
 // In: the original tracer and its shader, and the most workers a call may use (its
 // resolve_threads). Out: WorkerViews, per worker w the tracer and shader that worker traces with:
 // worker 0 (the calling thread) the originals; worker w >= 1 copy (w - 1) mod C, with C copies
-// (Tracer::replica, Shader::rebound) made by the first call on more than one thread and kept; or
+// (Tracer::replica, Shader::rebound) made by the first call that needs more than exist, and kept; or
 // the originals for every worker where copies do not pay (copies_pay, below). A copy answers
 // every query bit for bit as the original does (the same arrays, copied), so a result does not
 // depend on which copy traced it.
@@ -13,17 +13,17 @@
 // Why: on 2 threads, incoherent rays ran 8 to 14 % faster at 10k and 20k triangles with a copy
 // for the second worker than with one shared tracer, 5 to 6 % at 3k, -1 to +3 % at 1k (in-process
 // A/B, docs/benchmarks.md, stop 22), which brings our 2-thread rate to that of two processes of
-// ours (the way Embree's 2-thread rate is measured); coherent batches within the noise. The traversal data is only read, so the threads share no written line; our
-// reading is that sharing read-only lines between the two cores' L2 caches costs where the
-// working set is about the size of one L2 (not measured: these machines have no hardware
-// counters).
+// ours (the way Embree's 2-thread rate is measured); coherent batches within the noise (-4 to
+// +3 %). The traversal data is only read, so the threads share no written line; our reading is
+// that sharing read-only lines between the two cores' L2 caches costs where the working set is
+// about the size of one L2 (not measured: these machines have no hardware counters).
 // When (copies_pay): the tracer's traversal data (Tracer::traversal_bytes: wide nodes and leaf
 // packets) fits the L2 cache, the bound below which the traversals do not prefetch (bvh.h
 // l2_cache_bytes). Above it copies crowd the shared last-level cache instead: at 100k triangles
-// (6.4 MB) they measured 3 % slower. C = workers - 1, but fewer where their memory
-// (Tracer::memory_bytes each: every array of the tracer, 3.8 to 4 times its traversal data)
-// would pass kReplicaBudget, and at least 1; with fewer than workers - 1 copies, workers share
-// them round robin. Concurrent calls (Python threads, the GIL released) share the copies too.
+// (6.4 MiB of traversal data) forced copies measured 3 to 5 % slower (two runs). C = workers - 1,
+// but fewer where their memory (Tracer::memory_bytes each: every array of the tracer, 3.8 to 4.0
+// times its traversal data) would pass kReplicaBudget, and at least 1; with fewer than
+// workers - 1 copies, workers share them round robin. Concurrent calls (Python threads, the GIL released) share the copies too.
 //
 // Thread safety: views() takes a mutex. Copies are only added, and destroyed with the Replicas,
 // so the views a call got stay valid while another call adds copies.

@@ -27,7 +27,8 @@
 // one Blas with global ids (base 0) and no top level.
 //
 // Member definitions elsewhere (included at the end): tracer_build.h (slot data, two-level
-// build), tracer_pack4.h (the 4-triangle test), tracer_packet.h (coherent ray packets).
+// build, replicas), tracer_pack4.h (the 4-triangle test), tracer_packet.h (coherent ray
+// packets), root_cull.h (the root-box test of the batch loops).
 #pragma once
 
 #include <cstring>
@@ -154,22 +155,15 @@ public:
 
     const TracerOptions &options() const { return opt_; }
 
-    // What the single-ray traversals read (Bvh::traversal_bytes), summed over the BLASes (a top
-    // level's nodes, one per few BLASes, are left out): the size replicas.h and ray_order.h
-    // compare with the L2 cache, and bvh_info's traversal_bytes.
-    size_t traversal_bytes() const {
-        size_t bytes = 0;
-        for (const auto &b : blases_) bytes += b->bvh.traversal_bytes;
-        return bytes;
-    }
-    // A copy of this tracer that shares no memory with it: every member by value and every BLAS
-    // deep-copied, its leaf_data pointing into the copy's own arrays (replicas.h: one per worker
-    // of a multi-threaded call). Answers every query bit for bit as this one does.
+    // Bvh::traversal_bytes summed over the BLASes (not the small top level): what replicas.h and
+    // ray_order.h compare with the L2 cache, and bvh_info's traversal_bytes.
+    size_t traversal_bytes() const;
+    // A deep copy (every BLAS too, leaf_data re-pointed) that answers every query bit for bit as
+    // this one (replicas.h); memory_bytes: what it copies (every array's capacity, BLASes included).
     std::unique_ptr<Tracer> replica() const;
-    // Bytes its arrays hold (capacity), BLASes and top level included: what a replica copies.
     size_t memory_bytes() const;
-    // For tests of replica(): whether any BLAS or BLAS array of this tracer is also other's, and
-    // whether every BLAS's leaf_data points into its own leaf arrays.
+    // For tests of replica(): a BLAS or its nodes, slot data or packets shared with other; every
+    // BLAS's leaf_data pointing into its own arrays.
     bool shares_blas_memory_with(const Tracer &other) const;
     bool leaf_data_is_own() const;
     const Bvh &bvh() const { return blases_[0]->bvh; }  // single-level tracers: the BVH

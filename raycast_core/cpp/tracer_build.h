@@ -113,6 +113,13 @@ void Tracer<Real>::point_leaf_data(Blas &B) {
 }
 
 template <typename Real>
+size_t Tracer<Real>::traversal_bytes() const {
+    size_t bytes = 0;
+    for (const auto &b : blases_) bytes += b->bvh.traversal_bytes;
+    return bytes;
+}
+
+template <typename Real>
 size_t Tracer<Real>::memory_bytes() const {
     auto bytes = [](const auto &v) { return v.capacity() * sizeof(v[0]); };
     size_t n = bytes(pos_) + bytes(tris_) + bytes(cn_) + bytes(material_) + bytes(object_) + bytes(vis_) +

@@ -378,7 +378,7 @@ struct BatchStats {
 // rest, and every ray without `packets`, go ray by ray. Rays that go ray by ray in a group of
 // kPacket or more are first tested 8 at a time against the root box where root_cull
 // (Tracer::root_misses, root_cull.h): those that miss it are answered as misses. Measured at
-// 1k / 10k / 100k / 1M triangles, 1 thread, in-process A/B, three runs (docs/benchmarks.md,
+// 1k / 10k / 100k / 1M triangles, 1 thread, in-process A/B, one to three runs (docs/benchmarks.md,
 // stop 22): incoherent rays (52 % of them miss the root box) +10 to 14 / +7 to 9 / +5 to 9 / +5 %,
 // a batch whose rays all miss it 3.4 to 3.7x; primary, shadow and reflection batches (in packets,
 // none culled) within the noise (-3 to +5 %).
