@@ -4,11 +4,10 @@
     and per-ray trace time (should grow ~ log n), with build / (n log2 n) and time / log2 n printed;
   resolution 128^2 .. 1024^2 on 100k triangles: Mrays/s (flat = linear in pixels);
   threads 1 .. cores: Mrays/s and speed-up;
-  memory per triangle: the tracer's arrays computed from their sizes (float32: vertices 12 B each,
-    indices 12, corner normals 36, material/object/visibility 9, slot geometry 36 + id/vis/order 9
-    per primitive, binary nodes 32 B and wide nodes 128 B, wide count estimated as 1 + binary
-    interior nodes / 3, exact when every wide node is full); RSS deltas are not used because the
-    allocator reuses what the previous size freed.
+  memory per triangle: what the tracer's arrays hold (bvh_info()["memory_bytes"], the capacity of
+    every array, BLASes and top level included) and what the single-ray traversals read of it
+    (bvh_info()["traversal_bytes"]: wide nodes and leaf packets), both reported by the core; RSS
+    deltas are not used because the allocator reuses what the previous size freed.
 Table in out/benchmarks/scaling.md, plot in scaling.png.
 
     .venv/bin/python benchmarks/scaling.py [--tiny]
@@ -56,12 +55,9 @@ def main(argv=None) -> int:
         bt2 = best_time(lambda: CppTracer(scene, RenderSettings(threads=0)), reps)
         tt = best_time(lambda: tr.intersect(o, d, t0, t1), reps)
         per_ray = tt / n * 1e9
-        interior = info["nodes"] - info["leaves"]
-        node_b = info["nodes"] * 32 + (interior // 3 + 1) * 128
-        mem = len(scene.positions) * 12 + T * (12 + 36 + 9 + 36 + 9) + node_b
         size_rows.append((T, f"{bt * 1e3:.1f}", f"{bt2 * 1e3:.1f}", f"{bt / (T * math.log2(T)) * 1e9:.1f}",
                           f"{per_ray:.0f}", f"{per_ray / math.log2(T):.1f}", f"{n / tt / 1e6:.2f}",
-                          f"{mem / T:.0f}", f"{node_b / T:.0f}", info["depth"]))
+                          f"{info['memory_bytes'] / T:.0f}", f"{info['traversal_bytes'] / T:.0f}", info["depth"]))
         plot.append((T, bt, per_ray))
         print(" | ".join(str(x) for x in size_rows[-1]), flush=True)
         del tr
@@ -85,8 +81,8 @@ def main(argv=None) -> int:
     md = ["# Scaling of the C++ core", "", f"machine: {machine()}", "",
           f"## Triangle count ({res}x{res} primary rays, float32 watertight, trace on 1 thread)", "",
           markdown_table(["triangles", "build ms (1 thread)", "build ms (all cores)", "build ns / (n log2 n)",
-                          "trace ns/ray", "ns/ray / log2 n", "Mrays/s", "tracer bytes/tri (computed)",
-                          "BVH bytes/tri", "depth"], size_rows), "",
+                          "trace ns/ray", "ns/ray / log2 n", "Mrays/s", "tracer bytes/tri",
+                          "traversal bytes/tri", "depth"], size_rows), "",
           f"## Resolution ({scene.num_triangles} triangles, 1 thread)", "",
           markdown_table(["resolution", "rays", "ms", "Mrays/s"], res_rows), "",
           f"## Threads ({scene.num_triangles} triangles, {res}x{res})", "",

@@ -12,7 +12,7 @@ rows is traced 4 rows at a time, cpp/ray_order.h; the share reordered is printed
 (`tracer.packets = False`); all give the same results bit for bit. Rays ours traces one by one are
 first tested 8 at a time against the root box (cpp/root_cull.h; the share answered so is printed),
 and on 2 threads a small tracer gives the second worker its own copy (cpp/replicas.h; made by the
-first, untimed, 2-thread call of the checks below: 0.5 ms at 10k triangles). Hit counts
+first, untimed, 2-thread call of the checks below: 0.45 ms at 10k triangles). Hit counts
 are checked to agree (a few grazing rays may differ between two watertight-ish tests; the count of
 differing rays is printed). Embree is driven through embreex's single-ray API (rtcIntersect1 /
 rtcOccluded1 in a Cython loop); embreex holds the GIL in run() (measured: two Python
