@@ -6,7 +6,8 @@
 //      parallel_for chunk of up to kOrderWindow rays; rays b - 1 and e are read too where they
 //      exist), the extent of the scene (largest side of the BVH root box).
 // Out: coherent_order(...) == true, s.perm[0 .. e-b) = the window's positions (ray b + p) in
-//      the new order and s.sorted the rays in it; false: keep the caller's order.
+//      the new order (the batch then reads ray b + s.perm[j] at position j); false: keep the
+//      caller's order.
 //
 // Method: rows, then 4 rows in lockstep. The position along a row is the ray component (of the
 // direction, or of the origin over the extent) whose steps in the sampled packets go one way
@@ -73,7 +74,6 @@ struct OrderScratch {
     std::vector<float> c, step;  // each ray's position along its row; the signed step to it
     // Window positions (ray b + position): row starts; the new order; rays waiting for a group's end.
     std::vector<uint32_t> row, perm, rest;
-    std::vector<R> sorted;       // sorted[j] = ray b + perm[j]: the window's rays in the new order
     bool busy = false;           // in_coherent_order on this thread is using it
 };
 
@@ -257,8 +257,6 @@ bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, 
         for (auto it = s.rest.rbegin(); it != s.rest.rend(); ++it) s.perm[out++] = *it;
     }
     for (uint32_t j = s.row[g1]; j < m; ++j) s.perm[out++] = j;
-    s.sorted.resize(m);
-    for (size_t j = 0; j < m; ++j) s.sorted[j] = ray_at(b + s.perm[j]);
     return true;
 }
 
@@ -283,7 +281,7 @@ inline size_t order_chunk(size_t n, int threads) {
     return c >= kOrderMinWindow ? c : 0;
 }
 
-// One scratch per thread and ray type (pool helpers and callers keep theirs: about 400 KB for a
+// One scratch per thread and ray type (pool helpers and callers keep theirs: about 130 KB for a
 // full window, held for the thread's life).
 template <typename R>
 OrderScratch<R> &order_scratch() {
@@ -308,9 +306,14 @@ size_t in_coherent_order(const Tracer &tr, size_t b, size_t e, size_t n, bool en
             explicit Busy(bool &f) : flag(f) { flag = true; }
             ~Busy() { flag = false; }
         } busy(s.busy);
+        // The rays are read through perm, not copied into a sorted buffer first: without the
+        // copy (32 bytes a ray, written and read back), 100k-triangle scanline batches ran
+        // faster: shadow +2 % on 1 thread and +6 to 9 % on 2, primary +3 to 4 % on 1 thread,
+        // reflection +3 to 11 % on 2, the others within the noise (in-process A/B on an AMD EPYC
+        // with 512 KiB of L2, docs/benchmarks.md, stop 22).
         const uint32_t *perm = s.perm.data();
-        const R *sorted = s.sorted.data();
-        return batch(e - b, [perm, b](size_t j) { return b + size_t(perm[j]); }, [sorted](size_t j) { return sorted[j]; });
+        return batch(e - b, [perm, b](size_t j) { return b + size_t(perm[j]); },
+                     [&ray_at, perm, b](size_t j) { return ray_at(b + size_t(perm[j])); });
     }
     return batch(e - b, [b](size_t j) { return b + j; }, [&ray_at, b](size_t j) { return ray_at(b + j); });
 }
