@@ -147,11 +147,11 @@ def test_render_tile_and_shade_with_copies():
 
 
 def test_concurrent_calls_while_copies_are_made():
-    """Python threads calling one tracer at once (the GIL released in the traversal), three calls
-    each, started together, while the thread count moves between 2, 3 and 4: calls that need more
-    copies make them while others may be tracing with the first ones (the scheduler decides how
-    often that overlaps; a final 4-thread call makes sure all 3 exist). Every call gets the
-    original's answers."""
+    """Python threads calling one tracer at once (the GIL released in the traversal), three rounds
+    of the queries each, started together, while the thread count moves between 2, 3 and 4:
+    calls that need more copies make them while others may be tracing with the first ones (the
+    scheduler decides how often that overlaps; a final 4-thread call makes sure all 3 exist).
+    Every call gets the original's answers."""
     r = rays(30000, 4)
     expect = answers(small_tracer(1), r)
     tr = small_tracer(2)

@@ -190,7 +190,8 @@ public:
     nb::tuple shade(const AnyArray &o, const AnyArray &d, const AnyArray &tmin, const AnyArray &tmax, bool shadows,
                     const AnyArray &shadow_lights, bool reflection, bool refraction, int max_depth) {
         const RayArrays<Real> r = check_rays<Real>(o, d, tmin, tmax);
-        const EffectPlanC plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth);
+        const Switches sw = switches();
+        const EffectPlanC plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth, sw.packets);
         const size_t n = r.n;
         auto rad = alloc<float>(3 * n, 0.f);
         auto nrm = alloc<float>(3 * n, 0.f);
@@ -199,7 +200,6 @@ public:
         auto pos = alloc<double>(3 * n, 0.0);
         auto obj = alloc<int32_t>(n, -1);
         auto mat = alloc<int32_t>(n, -1);
-        const Switches sw = switches();
         std::vector<RayCounts> counts(size_t(parallel_workers(n, sw.threads)));
         std::vector<size_t> np(counts.size(), 0);
         const WorkerViews<Real> v = views(sw.threads);
@@ -236,10 +236,10 @@ public:
                           const AnyArray &shadow_lights, bool reflection, bool refraction, int max_depth) {
         const CameraFrame cam = check_camera(camera);
         TileJob job = check_tile_job(cam, x0, y0, x1, y1, samples, seed, filter_kind, filter_width, transparent);
-        job.plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth);
+        const Switches sw = switches();
+        job.plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth, sw.packets);
         const size_t P = job.tile.pixels();
         TileBuffers b(P);
-        const Switches sw = switches();
         const WorkerViews<Real> v = views(sw.threads);
         {
             ReleaseGil release;
@@ -261,11 +261,11 @@ public:
                                const AnyArray &pass_index, double background_depth) {
         const CameraFrame cam = check_camera(camera);
         TileJob job = check_tile_job(cam, x0, y0, x1, y1, samples, seed, filter_kind, filter_width, transparent);
-        job.plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth);
+        const Switches sw = switches();
+        job.plan = check_plan(shadows, shadow_lights, reflection, refraction, max_depth, sw.packets);
         const FramePasses f = check_frame_passes(job.width, job.height, combined, depth, normal, object_index,
                                                  object_id, material, pass_index, objects_);
         TileBuffers b(job.tile.pixels());
-        const Switches sw = switches();
         const WorkerViews<Real> v = views(sw.threads);
         {
             ReleaseGil release;
@@ -366,8 +366,9 @@ private:
         last_wide_packet_rays_ = stats[2];
         last_root_miss_rays_ = stats[3];
     }
+    // packets: the call's switch (Switches), read with the others.
     EffectPlanC check_plan(bool shadows, const AnyArray &shadow_lights, bool reflection, bool refraction,
-                           int max_depth) const {
+                           int max_depth, bool packets) const {
         const size_t L = shader_->num_lights();
         const bool *sl = check_array<bool>(shadow_lights, "shadow_lights", {int64_t(L)});
         if (max_depth < 0 || max_depth > 64) fail("max_depth must be in [0, 64], got " + std::to_string(max_depth));
@@ -377,7 +378,7 @@ private:
         plan.reflection = reflection;
         plan.refraction = refraction;
         plan.max_depth = max_depth;
-        plan.packets = packets_;
+        plan.packets = packets;
         return plan;
     }
     static nb::tuple seconds_tuple(const TileOutput &o) { return nb::make_tuple(o.seconds[0], o.seconds[1], o.seconds[2]); }

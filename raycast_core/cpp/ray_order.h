@@ -10,19 +10,20 @@
 //      caller's order.
 //
 // Method: rows, then 4 rows in lockstep. The position along a row is the ray component (of the
-// direction, or of the origin over the extent) whose steps in the sampled packets go one way
-// (the row direction) most consistently, and of those the one that moves furthest; it changes a
-// little from ray to ray along a row and jumps back at a row's end, where a new row starts: a step against the row direction of more than kOrderBreak times
-// the larger of cunit (the samples' median step of the position) and the shorter of its two
-// neighbouring steps (steps grow smoothly where a row crosses a curved surface at a grazing
-// angle); a non-finite step too. A jump forward (a hole in a row, a second object) stays inside
-// the row. Rows need not have one length (the shadow rays of an object's pixels: as many per row
-// as the object covers). Each group of 4 consecutive rows is aligned at the middle of its first
-// row (binary search on each row's positions; a row running the other way is read backwards)
-// and emitted in blocks of 4 rays of each row in turn, so that a packet of 16 consecutive rays
-// covers 4 x 4 pixels. Before each whole block, the rays emitted since the last packet boundary
-// (a group's ragged left edge, a cut row's or an earlier group's tail) are moved to the end of
-// the group, so that the whole blocks start on packet boundaries. O(window), no sort.
+// direction, or of the origin over the extent) whose steps in the sampled packets go one way (the
+// row direction) most consistently, and of those the one that moves furthest; it changes a little
+// from ray to ray along a row and jumps back at a row's end, where a new row starts: a step
+// against the row direction of more than kOrderBreak times the larger of cunit (the samples'
+// median step of the position) and the shorter of its two neighbouring steps (steps grow smoothly
+// where a row crosses a curved surface at a grazing angle); a non-finite step too. A jump forward
+// (a hole in a row, a second object) stays inside the row. Rows need not have one length (the
+// shadow rays of an object's pixels: as many per row as the object covers). Each group of 4
+// consecutive rows is aligned at the middle of its first row (binary search on each row's
+// positions; a row running the other way is read backwards) and emitted in blocks of 4 rays of
+// each row in turn, so that a packet of 16 consecutive rays covers 4 x 4 pixels. Before each whole
+// block, the rays emitted since the last packet boundary (a group's ragged left edge, a cut row's
+// or an earlier group's tail) are moved to the end of the group, so that the whole blocks start on
+// packet boundaries. O(window), no sort.
 //
 // When it applies (tests 1 and 2 look at kOrderSamples of the caller's packets only):
 //  1. at most half of the sampled packets fail the direction-spread test of make_packet (its
@@ -68,7 +69,8 @@ constexpr float kOrderBreak = 8.0f;
 // those that go back (1: every step one way).
 constexpr float kOrderMonotonic = 0.8f;
 
-// One worker's buffers, reused from window to window; R: the batch's ray type (Ray<float>).
+// One worker's buffers, reused from window to window. R, the batch's ray type (Ray<float>), only
+// keeps one scratch per ray type; no buffer holds rays.
 template <typename R>
 struct OrderScratch {
     std::vector<float> c, step;  // each ray's position along its row; the signed step to it
@@ -281,8 +283,8 @@ inline size_t order_chunk(size_t n, int threads) {
     return c >= kOrderMinWindow ? c : 0;
 }
 
-// One scratch per thread and ray type (pool helpers and callers keep theirs: about 130 KB for a
-// full window, held for the thread's life).
+// One scratch per thread and ray type (pool helpers and callers keep theirs: about 100 KiB for a
+// full window, more where a window has many rows; held for the thread's life).
 template <typename R>
 OrderScratch<R> &order_scratch() {
     static thread_local OrderScratch<R> s;

@@ -19,11 +19,13 @@
 // about the size of one L2 (not measured: these machines have no hardware counters).
 // When (copies_pay): the tracer's traversal data (Tracer::traversal_bytes: wide nodes and leaf
 // packets) fits the L2 cache, the bound below which the traversals do not prefetch (bvh.h
-// l2_cache_bytes). Above it copies crowd the shared last-level cache instead: at 100k triangles
-// (6.4 MiB of traversal data) forced copies measured 3 to 5 % slower (two runs). C = workers - 1,
-// but fewer where their memory (Tracer::memory_bytes each: every array of the tracer, 3.8 to 4.0
-// times its traversal data) would pass kReplicaBudget, and at least 1; with fewer than
-// workers - 1 copies, workers share them round robin. Concurrent calls (Python threads, the GIL released) share the copies too.
+// l2_cache_bytes). Above it, forced copies measured slower at 100k triangles (6.4 MiB of
+// traversal data): 3 to 5 % on the Xeon (two runs), incoherent 5 to 10 % on an AMD EPYC (our
+// reading: the copies crowd the shared last-level cache). C = workers - 1, but fewer where their
+// memory (Tracer::memory_bytes each: every array of the tracer, 3.7 to 4.0 times its traversal
+// data) would pass kReplicaBudget, and at least 1; with fewer than workers - 1 copies, workers
+// share them round robin. Concurrent calls (Python threads, the GIL released) share the copies
+// too.
 //
 // Thread safety: views() takes a mutex. Copies are only added, and destroyed with the Replicas,
 // so the views a call got stay valid while another call adds copies.
