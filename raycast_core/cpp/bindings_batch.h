@@ -51,7 +51,7 @@ nb::object ray_order_permutation(const AnyArray &o, const AnyArray &d, const Any
     const RayArrays<float> r = check_rays<float>(o, d, tmin, tmax);
     if (b > e || e > r.n || e - b > kOrderWindow)
         fail("window [b, e) must lie in the batch and hold at most " + std::to_string(kOrderWindow) + " rays");
-    OrderScratch<Ray<float>> s;
+    OrderScratch s;
     if (!coherent_order(b, e, r.n, float(extent), [&](size_t i) { return ray_at(r, i); }, s)) return nb::none();
     auto perm = alloc<int64_t>(e - b, 0);
     for (size_t j = 0; j < e - b; ++j) perm[j] = int64_t(b + s.perm[j]);

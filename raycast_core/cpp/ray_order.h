@@ -45,7 +45,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <type_traits>
 #include <vector>
 
 #include "frustum.h"
@@ -69,9 +68,7 @@ constexpr float kOrderBreak = 8.0f;
 // those that go back (1: every step one way).
 constexpr float kOrderMonotonic = 0.8f;
 
-// One worker's buffers, reused from window to window. R, the batch's ray type (Ray<float>), only
-// keeps one scratch per ray type; no buffer holds rays.
-template <typename R>
+// One worker's buffers, reused from window to window (positions and indices, no rays).
 struct OrderScratch {
     std::vector<float> c, step;  // each ray's position along its row; the signed step to it
     // Window positions (ray b + position): row starts; the new order; rays waiting for a group's end.
@@ -94,8 +91,8 @@ RC_ALWAYS_INLINE float order_step(const R &a, const R &b, float inv_extent) {
     return g;  // NaN components count as 0 here; such rays are invalid and only miss
 }
 
-template <typename RayAt, typename R>
-bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, OrderScratch<R> &s) {
+template <typename RayAt>
+bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, OrderScratch &s) {
     const size_t m = e - b;
     constexpr size_t K = size_t(kPacket), Q = kOrderSamples;
     if (m < Q * K || !(extent > 0) || !std::isfinite(extent)) return false;
@@ -182,7 +179,7 @@ bool coherent_order(size_t b, size_t e, size_t n, float extent, RayAt &&ray_at, 
     s.c.resize(m);
     s.step.resize(m + 1);
     const float back = signs[axis] > 0 ? -1.0f : 1.0f;  // a step back: step * back > 0
-    auto pos = [&](const R &r) {
+    auto pos = [&](const auto &r) {
         const float x = order_component(r, axis, inv_extent);
         return x == x ? x : -INFINITY;
     };
@@ -283,11 +280,10 @@ inline size_t order_chunk(size_t n, int threads) {
     return c >= kOrderMinWindow ? c : 0;
 }
 
-// One scratch per thread and ray type (pool helpers and callers keep theirs: about 100 KiB for a
-// full window, more where a window has many rows; held for the thread's life).
-template <typename R>
-OrderScratch<R> &order_scratch() {
-    static thread_local OrderScratch<R> s;
+// One scratch per thread (pool helpers and callers keep theirs: about 100 KiB for a full window,
+// more where a window has many rows; held for the thread's life).
+inline OrderScratch &order_scratch() {
+    static thread_local OrderScratch s;
     return s;
 }
 
@@ -299,8 +295,7 @@ OrderScratch<R> &order_scratch() {
 template <typename Tracer, typename RayAt, typename Batch>
 size_t in_coherent_order(const Tracer &tr, size_t b, size_t e, size_t n, bool enabled, RayAt &&ray_at,
                          size_t &reordered, Batch &&batch) {
-    using R = std::decay_t<decltype(ray_at(b))>;
-    OrderScratch<R> &s = order_scratch<R>();
+    OrderScratch &s = order_scratch();
     if (enabled && !s.busy && coherent_order(b, e, n, tr.packet_extent(), ray_at, s)) {
         reordered += e - b;
         struct Busy {
